@@ -1,0 +1,48 @@
+"""Argument checks shared by all layers: shapes and finiteness, with messages that name things."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rollrl.errors import InvalidInputError
+
+
+def as_array(name: str, value, trailing: tuple[int, ...] | None = None) -> np.ndarray:
+    """Return ``value`` as a finite float64 array, checking its trailing dimensions.
+
+    Args:
+        name: argument name used in error messages.
+        value: array-like input.
+        trailing: required trailing shape (e.g. ``(3,)``), or None for any shape.
+
+    Raises:
+        InvalidInputError: wrong trailing shape or a NaN/inf entry.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a numeric array, got {value!r}") from exc
+    if trailing is not None:
+        k = len(trailing)
+        if arr.ndim < k or tuple(arr.shape[arr.ndim - k :]) != tuple(trailing):
+            raise InvalidInputError(
+                f"{name} must have shape (..., {', '.join(map(str, trailing))}), got {arr.shape}"
+            )
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise InvalidInputError(
+            f"{name} contains a non-finite value at index {tuple(int(i) for i in bad)}: "
+            f"{arr[tuple(bad)]}"
+        )
+    return arr
+
+
+def positive(name: str, value: float) -> float:
+    """Return ``value`` as a float, raising unless it is finite and > 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a positive number, got {value!r}") from exc
+    if not np.isfinite(v) or v <= 0.0:
+        raise InvalidInputError(f"{name} must be a positive finite number, got {value!r}")
+    return v

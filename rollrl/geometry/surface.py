@@ -1,0 +1,281 @@
+"""Parametrized regular surfaces and Montana's differential-geometric quantities.
+
+Notation (DESIGN §3.1, Montana 1988; Murray, Li & Sastry 1994, §5.2):
+
+- c(α), α = (u, v): a chart of the surface in the body frame, c: [..., 2] -> [..., 3].
+- c_u, c_v, c_uu, c_uv, c_vv: partial derivatives (a :class:`SurfaceJet`).
+- n = c_u × c_v / |c_u × c_v|: the unit normal.  Charts are oriented so that n points *out of*
+  the body (for a closed convex surface) or, for a plate, towards the object it touches.
+- Gauss frame F = [x, y, n] with x = c_u/|c_u|, y = n × x (columns of a [..., 3, 3] matrix).
+- Metric M = [x, y]ᵀ [c_u, c_v] (2×2; upper triangular; diag(|c_u|, |c_v|) when the chart is
+  orthogonal, which is Montana's setting; the general form keeps every formula valid on
+  non-orthogonal charts such as the ellipsoid's).
+- Curvature form K = [x, y]ᵀ [n_u, n_v] M⁻¹ = −M⁻ᵀ II M⁻¹ with II_ij = c_ij · n.  Symmetric;
+  positive definite on a convex surface with outward normal (sphere of radius r: K = I/r).
+- Torsion form T = yᵀ [x_u, x_v] M⁻¹ = [y·c_uu, y·c_uv] M⁻¹ / |c_u|  (a 1×2 row, shape [..., 2]).
+- Principal curvatures κ₁ ≤ κ₂: eigenvalues of K.
+- Support point s(n) = argmax_{x∈S} ⟨x, n⟩ and support function h(n) = ⟨s(n), n⟩ (convex only).
+
+Everything is batched over the leading axes of α.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollrl._validation import as_array
+from rollrl.errors import ConvergenceError, NonConvexSurfaceError, SingularConfigurationError
+
+
+@dataclass(frozen=True)
+class SurfaceJet:
+    """A chart's point and partial derivatives up to order two, each [..., 3]."""
+
+    c: np.ndarray
+    c_u: np.ndarray
+    c_v: np.ndarray
+    c_uu: np.ndarray
+    c_uv: np.ndarray
+    c_vv: np.ndarray
+
+
+@dataclass(frozen=True)
+class ContactGeometry:
+    """Montana's quantities at a batch of surface points.
+
+    Attributes:
+        point: c(α), [..., 3].
+        frame: Gauss frame [x, y, n] as columns, [..., 3, 3].
+        metric: M, [..., 2, 2].
+        curvature: K, [..., 2, 2].
+        torsion: T, [..., 2].
+    """
+
+    point: np.ndarray
+    frame: np.ndarray
+    metric: np.ndarray
+    curvature: np.ndarray
+    torsion: np.ndarray
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit normal n, [..., 3]."""
+        return self.frame[..., :, 2]
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _inv2(A: np.ndarray) -> np.ndarray:
+    """Inverse of a batch of 2×2 matrices in closed form (no LAPACK call per matrix)."""
+    det = A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
+    out = np.empty_like(A)
+    out[..., 0, 0] = A[..., 1, 1]
+    out[..., 1, 1] = A[..., 0, 0]
+    out[..., 0, 1] = -A[..., 0, 1]
+    out[..., 1, 0] = -A[..., 1, 0]
+    return out / det[..., None, None]
+
+
+def contact_geometry_from_jet(jet: SurfaceJet, *, name: str = "surface") -> ContactGeometry:
+    """Montana's M, K, T and the Gauss frame from a chart's jet (formulas in the module doc).
+
+    Raises:
+        SingularConfigurationError: where the chart is not regular (c_u × c_v ≈ 0).
+    """
+    cross = np.cross(jet.c_u, jet.c_v)
+    area = np.linalg.norm(cross, axis=-1)
+    len_u = np.linalg.norm(jet.c_u, axis=-1)
+    scale = np.maximum(len_u * np.linalg.norm(jet.c_v, axis=-1), 1e-300)
+    if np.any(area <= 1e-12 * scale):
+        raise SingularConfigurationError(
+            f"{name}: the chart is singular (c_u × c_v ≈ 0) at some points, e.g. a pole of a "
+            "spherical chart; move the contact off the pole or use another chart"
+        )
+    n = cross / area[..., None]
+    x = jet.c_u / len_u[..., None]
+    y = np.cross(n, x)
+    frame = np.stack([x, y, n], axis=-1)
+    M = np.zeros((*n.shape[:-1], 2, 2))
+    M[..., 0, 0] = len_u
+    M[..., 0, 1] = _dot(x, jet.c_v)
+    M[..., 1, 1] = _dot(y, jet.c_v)
+    II = np.empty_like(M)
+    II[..., 0, 0] = _dot(jet.c_uu, n)
+    II[..., 0, 1] = II[..., 1, 0] = _dot(jet.c_uv, n)
+    II[..., 1, 1] = _dot(jet.c_vv, n)
+    Minv = _inv2(M)
+    K = -np.swapaxes(Minv, -1, -2) @ II @ Minv
+    K = 0.5 * (K + np.swapaxes(K, -1, -2))
+    t_raw = np.stack([_dot(y, jet.c_uu), _dot(y, jet.c_uv)], axis=-1) / len_u[..., None]
+    T = np.einsum("...i,...ij->...j", t_raw, Minv)
+    return ContactGeometry(point=jet.c, frame=frame, metric=M, curvature=K, torsion=T)
+
+
+class Surface(ABC):
+    """A regular surface given by a chart α = (u, v) -> c(α) in the body frame.
+
+    Subclasses implement :meth:`jet` (the point and its derivatives to second order) and, if
+    convex, may override :meth:`support_parameters` with a closed form; everything else is
+    derived here from the jet, so one set of formulas serves every surface.
+
+    Attributes:
+        is_convex: True for a closed, strictly convex surface (support map defined).
+        name: a short human-readable name used in error messages.
+    """
+
+    is_convex: bool = False
+    name: str = "surface"
+
+    @abstractmethod
+    def jet(self, uv: np.ndarray) -> SurfaceJet:
+        """Point and partial derivatives to second order at α = uv ([..., 2])."""
+
+    # -- derived quantities ------------------------------------------------------------------
+    def _uv(self, uv) -> np.ndarray:
+        return as_array("uv", uv, (2,))
+
+    def point(self, uv: np.ndarray) -> np.ndarray:
+        """c(α), [..., 2] -> [..., 3]."""
+        return self.jet(self._uv(uv)).c
+
+    def partials(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(c_u, c_v), each [..., 3]."""
+        j = self.jet(self._uv(uv))
+        return j.c_u, j.c_v
+
+    def geometry(self, uv: np.ndarray) -> ContactGeometry:
+        """All of Montana's quantities at once (cheapest when several are needed)."""
+        return contact_geometry_from_jet(self.jet(self._uv(uv)), name=self.name)
+
+    def normal(self, uv: np.ndarray) -> np.ndarray:
+        """Unit outward normal n, [..., 3]."""
+        return self.geometry(uv).normal
+
+    def gauss_frame(self, uv: np.ndarray) -> np.ndarray:
+        """Gauss frame [x, y, n] as columns, [..., 3, 3]."""
+        return self.geometry(uv).frame
+
+    def metric(self, uv: np.ndarray) -> np.ndarray:
+        """Metric M, [..., 2, 2]."""
+        return self.geometry(uv).metric
+
+    def curvature_form(self, uv: np.ndarray) -> np.ndarray:
+        """Curvature form K, [..., 2, 2] (positive definite where convex)."""
+        return self.geometry(uv).curvature
+
+    def torsion_form(self, uv: np.ndarray) -> np.ndarray:
+        """Torsion form T, [..., 2]."""
+        return self.geometry(uv).torsion
+
+    def principal_curvatures(self, uv: np.ndarray) -> np.ndarray:
+        """Principal curvatures (κ₁ ≤ κ₂), [..., 2]."""
+        return np.linalg.eigvalsh(self.curvature_form(uv))
+
+    # -- support map (convex surfaces) -----------------------------------------------------------
+    def require_convex(self) -> None:
+        """Raise :class:`NonConvexSurfaceError` unless the surface is closed and strictly convex."""
+        if not self.is_convex:
+            raise NonConvexSurfaceError(
+                f"{self.name} is not a closed strictly convex surface; the support map s(n) "
+                "and the plates model need one"
+            )
+
+    def initial_parameters(self, n: np.ndarray) -> np.ndarray:
+        """A starting guess α₀ for the support point of direction n ([..., 3] -> [..., 2]).
+
+        The default reads n as azimuth/elevation, right for charts by direction (spheres,
+        star-shaped bodies, most surfaces of revolution).  Override where that is wrong.
+        """
+        u = np.arctan2(n[..., 1], n[..., 0])
+        v = np.arcsin(np.clip(n[..., 2], -1.0, 1.0))
+        return np.stack([u, v], axis=-1)
+
+    def support_parameters(
+        self,
+        n: np.ndarray,
+        uv0: np.ndarray | None = None,
+        *,
+        tol: float = 1e-12,
+        max_iter: int = 50,
+    ) -> np.ndarray:
+        """Chart parameters α of the support point s(n) (where the normal equals n).
+
+        A damped Newton iteration on the Gauss map, batched: the step δ = M⁻¹K⁻¹[x, y]ᵀn* makes
+        the tangential part of n* vanish to first order (n(α + δ) ≈ n + [x, y] K M δ), and is
+        halved while it does not reduce the angle between n(α) and n*.  Warm-started from
+        ``uv0`` (e.g. the previous step's contact) or :meth:`initial_parameters`.
+
+        Args:
+            n: directions, [..., 3] (normalized here).
+            uv0: warm start, [..., 2], optional.
+            tol: convergence tolerance on the angle between n(α) and n (rad).
+            max_iter: Newton iterations before giving up.
+
+        Raises:
+            NonConvexSurfaceError: the surface is not convex.
+            ConvergenceError: some directions did not converge (the message says which).
+        """
+        self.require_convex()
+        n = as_array("n", n, (3,))
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        uv = self.initial_parameters(n) if uv0 is None else as_array("uv0", uv0, (2,)).copy()
+        uv = np.broadcast_to(uv, (*n.shape[:-1], 2)).copy()
+
+        def angle_err(g: ContactGeometry) -> np.ndarray:
+            return np.linalg.norm(np.cross(g.normal, n), axis=-1) + np.maximum(
+                0.0, -_dot(g.normal, n)
+            )
+
+        g = contact_geometry_from_jet(self.jet(uv), name=self.name)
+        err = angle_err(g)
+        for _ in range(max_iter):
+            if np.all(err < tol):
+                return uv
+            tang = np.einsum("...ji,...j->...i", g.frame[..., :, :2], n)
+            KM = g.curvature @ g.metric
+            det = KM[..., 0, 0] * KM[..., 1, 1] - KM[..., 0, 1] * KM[..., 1, 0]
+            if np.any(det <= 0):
+                raise NonConvexSurfaceError(
+                    f"{self.name}: curvature form not positive definite during the support solve "
+                    f"(det K M = {det.min():.3g}); the surface is not strictly convex"
+                )
+            delta = np.einsum("...ij,...j->...i", _inv2(KM), tang)
+            # Back side (n·n* < 0): the tangential step points the wrong way; go half way round.
+            back = _dot(g.normal, n) < 0
+            delta = np.where(back[..., None], delta + np.array([np.pi, 0.0]), delta)
+            step = np.ones(err.shape)
+            for _ in range(30):
+                trial = uv + step[..., None] * delta
+                g_t = contact_geometry_from_jet(self.jet(trial), name=self.name)
+                err_t = angle_err(g_t)
+                worse = (err_t >= err) & (err >= tol)
+                if not np.any(worse):
+                    break
+                step = np.where(worse, 0.5 * step, step)
+            done = err < tol
+            uv = np.where(done[..., None], uv, trial)
+            g = contact_geometry_from_jet(self.jet(uv), name=self.name)
+            err = angle_err(g)
+        if np.all(err < tol):
+            return uv
+        bad = int(np.argmax(err.reshape(-1)))
+        raise ConvergenceError(
+            f"{self.name}: support point did not converge for {int(np.sum(err >= tol))} "
+            f"directions (worst angle error {err.reshape(-1)[bad]:.3g} rad at "
+            f"n = {n.reshape(-1, 3)[bad]}) after {max_iter} iterations"
+        )
+
+    def support_point(self, n: np.ndarray, uv0: np.ndarray | None = None) -> np.ndarray:
+        """s(n) = argmax_{x∈S} ⟨x, n⟩ in the body frame, [..., 3] -> [..., 3]."""
+        return self.point(self.support_parameters(n, uv0))
+
+    def support_function(self, n: np.ndarray, uv0: np.ndarray | None = None) -> np.ndarray:
+        """h(n) = ⟨s(n), n⟩ for unit n, [..., 3] -> [...]."""
+        n = as_array("n", n, (3,))
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return _dot(self.support_point(n, uv0), n)

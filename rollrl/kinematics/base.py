@@ -1,0 +1,221 @@
+"""The driftless-system abstraction every kinematic model implements (DESIGN §1).
+
+A driftless system ẋ = Σᵢ gᵢ(x) uᵢ lives on a state manifold X = SO(3)ᵏ × Rᵐ with k ∈ {0, 1}:
+
+- a *state* x is a flat array [B, state_dim]: the rotation matrix R (row-major, 9 entries) first
+  when the system has one, then the Euclidean part (``vector_dim`` entries);
+- a *tangent vector* ξ is [B, tangent_dim]: the world-frame angular velocity ω (3 entries,
+  Ṙ = [ω]× R) when there is a rotation, then the Euclidean rates;
+- the group SO(3)ᵏ × Rᵐ acts on states by (ω, w)·(R, z) = (exp([ω]×) R, z + w); the
+  integrator and the manifold difference are written once against this action.
+
+Subclasses implement :meth:`DriftlessSystem.vector_fields` (the gᵢ in tangent coordinates,
+batched) and may override :meth:`DriftlessSystem.validate_state`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+import numpy as np
+
+from rollrl._validation import as_array, positive
+from rollrl.errors import InvalidInputError, SingularConfigurationError
+from rollrl.geometry.so3 import exp_so3, log_so3
+
+
+class DriftlessSystem(ABC):
+    """ẋ = Σᵢ gᵢ(x) uᵢ with batched vector fields, a Lie-group integrator and a difference.
+
+    Attributes:
+        n_inputs: number of inputs m (columns of u).
+        has_rotation: whether the state starts with a rotation matrix.
+        vector_dim: size of the Euclidean part of the state.
+        config_dim: dimension of the configuration manifold that the Lie algebra rank
+            condition is checked against (the state minus holonomic constraints).
+        fields_are_invariant: True when gᵢ(x), in tangent coordinates, does not depend on x;
+            one exact step then integrates a constant input (a single exponential).
+        state_names: names of the Euclidean coordinates, for plots and error messages.
+        input_names: names of the inputs.
+    """
+
+    n_inputs: int
+    has_rotation: bool
+    vector_dim: int
+    config_dim: int
+    fields_are_invariant: bool = False
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+
+    # -- layout ----------------------------------------------------------------------------------
+    @property
+    def state_dim(self) -> int:
+        """Size of a flat state: 9 (if rotation) + vector_dim."""
+        return 9 * self.has_rotation + self.vector_dim
+
+    @property
+    def tangent_dim(self) -> int:
+        """Size of a tangent vector: 3 (if rotation) + vector_dim."""
+        return 3 * self.has_rotation + self.vector_dim
+
+    def rotation(self, x: np.ndarray) -> np.ndarray:
+        """The rotation part R of states x, [B, 3, 3]."""
+        return x[..., :9].reshape(*x.shape[:-1], 3, 3)
+
+    def vector_part(self, x: np.ndarray) -> np.ndarray:
+        """The Euclidean part of states x, [B, vector_dim]."""
+        return x[..., 9 * self.has_rotation :]
+
+    def pack(self, R: np.ndarray | None, z: np.ndarray) -> np.ndarray:
+        """Flat state from a rotation [B, 3, 3] (or None) and a Euclidean part [B, vector_dim]."""
+        z = np.asarray(z, dtype=np.float64)
+        if not self.has_rotation:
+            return z.copy()
+        R = np.asarray(R, dtype=np.float64)
+        return np.concatenate([R.reshape(*R.shape[:-2], 9), z], axis=-1)
+
+    # -- the model ----------------------------------------------------------------------------------
+    @abstractmethod
+    def vector_fields(self, x: np.ndarray) -> np.ndarray:
+        """The input vector fields gᵢ(x) in tangent coordinates: [B, state_dim] -> [B, m, tangent_dim]."""
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Tangent velocity Σᵢ gᵢ(x) uᵢ: x [B, state_dim], u [B, m] -> [B, tangent_dim]."""
+        return np.einsum("bi,bij->bj", u, self.vector_fields(x))
+
+    def ambient_vector_fields(self, x: np.ndarray) -> np.ndarray:
+        """The gᵢ as vector fields of the ambient space of flat states, [B, m, state_dim].
+
+        The rotation block is Ṙ = [ω]× R, flattened; used by the Lie-bracket rank check.
+        """
+        g = self.vector_fields(x)
+        if not self.has_rotation:
+            return g
+        R = self.rotation(x)
+        w = g[..., :3]
+        # [ω]× R row by row: row i of [ω]× R is Σ_k [ω]×_{ik} R_k.
+        Rb = np.broadcast_to(R[:, None], (*w.shape[:-1], 3, 3))
+        WR = np.cross(w[..., None, :], np.swapaxes(Rb, -1, -2)).swapaxes(-1, -2)
+        return np.concatenate([WR.reshape(*w.shape[:-1], 9), g[..., 3:]], axis=-1)
+
+    # -- manifold operations -------------------------------------------------------------------
+    def retract(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """The group action ξ·x: R ← exp([ω]×) R, z ← z + w.  [B, state_dim], [B, tangent_dim]."""
+        if not self.has_rotation:
+            return x + xi
+        R = exp_so3(xi[..., :3]) @ self.rotation(x)
+        return np.concatenate(
+            [R.reshape(*R.shape[:-2], 9), self.vector_part(x) + xi[..., 3:]], axis=-1
+        )
+
+    def difference(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+        """Manifold difference x1 ⊖ x2 = (log(R1 R2ᵀ), z1 − z2), [B, tangent_dim].
+
+        The rotation part is the world-frame rotation vector taking R2 to R1 (angle ≤ π).
+        """
+        x1 = np.asarray(x1, dtype=np.float64)
+        x2 = np.asarray(x2, dtype=np.float64)
+        dz = self.vector_part(x1) - self.vector_part(x2)
+        if not self.has_rotation:
+            return dz
+        w = log_so3(self.rotation(x1) @ np.swapaxes(self.rotation(x2), -1, -2))
+        return np.concatenate([w, dz], axis=-1)
+
+    # -- validation -------------------------------------------------------------------------------
+    def check_state(self, x, name: str = "x") -> np.ndarray:
+        """Return x as a finite [B, state_dim] array (a single state gains a batch axis)."""
+        x = as_array(name, x, (self.state_dim,))
+        if x.ndim == 1:
+            x = x[None]
+        if x.ndim != 2:
+            raise InvalidInputError(f"{name} must be [B, {self.state_dim}], got {x.shape}")
+        if self.has_rotation:
+            R = self.rotation(x)
+            err = np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max()
+            if err > 1e-6:
+                raise InvalidInputError(
+                    f"{name}: rotation block is not orthonormal (max |RRᵀ − I| = {err:.3g})"
+                )
+        self.validate_state(x)
+        return x
+
+    def check_input(self, u, batch: int, name: str = "u") -> np.ndarray:
+        """Return u as a finite [B, m] array, broadcasting a single input over the batch."""
+        u = as_array(name, u, (self.n_inputs,))
+        u = np.broadcast_to(u, (batch, self.n_inputs)) if u.ndim == 1 else u
+        if u.shape != (batch, self.n_inputs):
+            raise InvalidInputError(f"{name} must be [{batch}, {self.n_inputs}], got {u.shape}")
+        return u
+
+    def validate_state(self, x: np.ndarray) -> None:  # noqa: B027 - optional hook
+        """Model-specific state checks (override); raise a named error on a bad state."""
+
+    # -- integration ---------------------------------------------------------------------------------
+    def step(self, x, u, dt: float, substeps: int = 1, *, validate: bool = True) -> np.ndarray:
+        """Advance x under the input u held constant for dt seconds.
+
+        Uses the exact exponential when ``fields_are_invariant``, otherwise ``substeps`` steps of
+        the fourth-order commutator-free Lie-group Runge–Kutta method of Celledoni, Marthinsen &
+        Owren (2003), which keeps R on SO(3) to machine precision.
+
+        Args:
+            x: states [B, state_dim] (or [state_dim]).
+            u: inputs [B, m] (or [m], broadcast over the batch).
+            dt: duration (s), > 0.
+            substeps: integrator steps within dt.
+            validate: check shapes and finiteness (turn off only on a hot path whose inputs are
+                already checked).
+
+        Raises:
+            InvalidInputError: bad shapes or values.
+            SingularConfigurationError: the model is singular along the way (e.g. d_z → 0).
+        """
+        if validate:
+            dt = positive("dt", dt)
+            x = self.check_state(x)
+            u = self.check_input(u, x.shape[0])
+        if self.fields_are_invariant:
+            return self.retract(x, dt * self.velocity(x, u))
+        h = dt / substeps
+        for _ in range(substeps):
+            x = self._cf4(x, lambda y: self.velocity(y, u), h)
+        if validate and not np.all(np.isfinite(x)):
+            raise SingularConfigurationError(f"{type(self).__name__}: state became non-finite")
+        return x
+
+    def _cf4(self, x: np.ndarray, f: Callable[[np.ndarray], np.ndarray], h: float) -> np.ndarray:
+        """One step of the commutator-free Lie-group RK4 (CF4) for ẋ = f(x)·x."""
+        F1 = h * f(x)
+        Y2 = self.retract(x, 0.5 * F1)
+        F2 = h * f(Y2)
+        Y3 = self.retract(x, 0.5 * F2)
+        F3 = h * f(Y3)
+        Y4 = self.retract(Y2, F3 - 0.5 * F1)
+        F4 = h * f(Y4)
+        first = (3.0 * F1 + 2.0 * F2 + 2.0 * F3 - F4) / 12.0
+        second = (-F1 + 2.0 * F2 + 2.0 * F3 + 3.0 * F4) / 12.0
+        return self.retract(self.retract(x, first), second)
+
+    def rollout(self, x0, controls, dt: float, substeps: int = 1) -> np.ndarray:
+        """Integrate a piecewise-constant control sequence.
+
+        Args:
+            x0: initial states [B, state_dim].
+            controls: [T, B, m] (or [T, m], broadcast over the batch); held dt seconds each.
+            dt: step length (s).
+            substeps: integrator steps per control step.
+
+        Returns:
+            The trajectory [T + 1, B, state_dim], x0 first.
+        """
+        x = self.check_state(x0, "x0")
+        controls = as_array("controls", controls, (self.n_inputs,))
+        if controls.ndim == 2:
+            controls = np.broadcast_to(controls[:, None], (controls.shape[0], x.shape[0], self.n_inputs))
+        out = np.empty((controls.shape[0] + 1, *x.shape))
+        out[0] = x
+        for t in range(controls.shape[0]):
+            x = self.step(x, controls[t], dt, substeps)
+            out[t + 1] = x
+        return out
