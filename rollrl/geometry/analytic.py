@@ -57,6 +57,7 @@ class Plane(Surface):
         self.name = f"Plane(normal={np.cross(self.e1, self.e2).round(6).tolist()})"
 
     def jet(self, uv):
+        """Point and derivatives of the chart (closed form), [..., 2] -> [..., 3] each."""
         uv = np.asarray(uv, dtype=np.float64)
         zero = np.zeros((*uv.shape[:-1], 3))
         c = self.origin + uv[..., :1] * self.e1 + uv[..., 1:] * self.e2
@@ -76,6 +77,7 @@ class Sphere(Surface):
         self.name = f"Sphere(radius={self.radius:g})"
 
     def jet(self, uv):
+        """Point and derivatives of the chart (closed form), [..., 2] -> [..., 3] each."""
         d = direction_jet(np.asarray(uv, dtype=np.float64))
         r = self.radius
         return SurfaceJet(
@@ -83,9 +85,11 @@ class Sphere(Surface):
         )
 
     def support_parameters(self, n, uv0=None, **_):
+        """Chart parameters of s(n) in closed form (``uv0`` is not needed)."""
         return direction_parameters(as_array("n", n, (3,)))
 
     def support_point(self, n, uv0=None):
+        """s(n) in closed form, [..., 3] -> [..., 3]."""
         n = as_array("n", n, (3,))
         return self.center + self.radius * n / np.linalg.norm(n, axis=-1, keepdims=True)
 
@@ -107,6 +111,7 @@ class Ellipsoid(Surface):
         self.name = f"Ellipsoid(semi_axes={axes.round(6).tolist()})"
 
     def jet(self, uv):
+        """Point and derivatives of the chart (closed form), [..., 2] -> [..., 3] each."""
         d = direction_jet(np.asarray(uv, dtype=np.float64))
         A = self.semi_axes
         return SurfaceJet(
@@ -114,10 +119,12 @@ class Ellipsoid(Surface):
         )
 
     def support_parameters(self, n, uv0=None, **_):
+        """Chart parameters of s(n) in closed form (``uv0`` is not needed)."""
         s = self.support_point(n) - self.center
         return direction_parameters(s / self.semi_axes)
 
     def support_point(self, n, uv0=None):
+        """s(n) in closed form, [..., 3] -> [..., 3]."""
         n = as_array("n", n, (3,))
         a2n = self.semi_axes**2 * n
         return self.center + a2n / np.sqrt(np.sum(n * a2n, axis=-1, keepdims=True))

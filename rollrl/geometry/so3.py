@@ -138,6 +138,6 @@ def rotation_angle_between(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
 
 
 def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
-    """n rotation matrices drawn uniformly (Haar) from SO(3).  -> [n, 3, 3]."""
+    """Draw n rotation matrices uniformly (Haar measure) from SO(3).  -> [n, 3, 3]."""
     q = rng.standard_normal((n, 4))
     return quat_to_matrix(q)

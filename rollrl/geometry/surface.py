@@ -135,7 +135,7 @@ class Surface(ABC):
     def jet(self, uv: np.ndarray) -> SurfaceJet:
         """Point and partial derivatives to second order at α = uv ([..., 2])."""
 
-    # -- derived quantities ------------------------------------------------------------------
+    # -- derived quantities --
     def _uv(self, uv) -> np.ndarray:
         return as_array("uv", uv, (2,))
 

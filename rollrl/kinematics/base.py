@@ -48,7 +48,7 @@ class DriftlessSystem(ABC):
     state_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
 
-    # -- layout ----------------------------------------------------------------------------------
+    # -- layout --
     @property
     def state_dim(self) -> int:
         """Size of a flat state: 9 (if rotation) + vector_dim."""
@@ -75,13 +75,20 @@ class DriftlessSystem(ABC):
         R = np.asarray(R, dtype=np.float64)
         return np.concatenate([R.reshape(*R.shape[:-2], 9), z], axis=-1)
 
-    # -- the model ----------------------------------------------------------------------------------
+    # -- the model --
     @abstractmethod
     def vector_fields(self, x: np.ndarray) -> np.ndarray:
-        """The input vector fields gᵢ(x) in tangent coordinates: [B, state_dim] -> [B, m, tangent_dim]."""
+        """Input vector fields gᵢ(x) in tangent coordinates.
+
+        Args:
+            x: states [B, state_dim].
+
+        Returns:
+            [B, m, tangent_dim]: row i is gᵢ(x).
+        """
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Tangent velocity Σᵢ gᵢ(x) uᵢ: x [B, state_dim], u [B, m] -> [B, tangent_dim]."""
+        """Tangent velocity Σᵢ gᵢ(x) uᵢ; x [B, state_dim], u [B, m] -> [B, tangent_dim]."""
         return np.einsum("bi,bij->bj", u, self.vector_fields(x))
 
     def ambient_vector_fields(self, x: np.ndarray) -> np.ndarray:
@@ -99,9 +106,9 @@ class DriftlessSystem(ABC):
         WR = np.cross(w[..., None, :], np.swapaxes(Rb, -1, -2)).swapaxes(-1, -2)
         return np.concatenate([WR.reshape(*w.shape[:-1], 9), g[..., 3:]], axis=-1)
 
-    # -- manifold operations -------------------------------------------------------------------
+    # -- manifold operations --
     def retract(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """The group action ξ·x: R ← exp([ω]×) R, z ← z + w.  [B, state_dim], [B, tangent_dim]."""
+        """Group action ξ·x: R ← exp([ω]×) R, z ← z + w (x [B, state_dim], ξ [B, tangent_dim])."""
         if not self.has_rotation:
             return x + xi
         R = exp_so3(xi[..., :3]) @ self.rotation(x)
@@ -122,7 +129,7 @@ class DriftlessSystem(ABC):
         w = log_so3(self.rotation(x1) @ np.swapaxes(self.rotation(x2), -1, -2))
         return np.concatenate([w, dz], axis=-1)
 
-    # -- validation -------------------------------------------------------------------------------
+    # -- validation --
     def check_state(self, x, name: str = "x") -> np.ndarray:
         """Return x as a finite [B, state_dim] array (a single state gains a batch axis)."""
         x = as_array(name, x, (self.state_dim,))
@@ -151,7 +158,7 @@ class DriftlessSystem(ABC):
     def validate_state(self, x: np.ndarray) -> None:  # noqa: B027 - optional hook
         """Model-specific state checks (override); raise a named error on a bad state."""
 
-    # -- integration ---------------------------------------------------------------------------------
+    # -- integration --
     def step(self, x, u, dt: float, substeps: int = 1, *, validate: bool = True) -> np.ndarray:
         """Advance x under the input u held constant for dt seconds.
 
@@ -212,7 +219,8 @@ class DriftlessSystem(ABC):
         x = self.check_state(x0, "x0")
         controls = as_array("controls", controls, (self.n_inputs,))
         if controls.ndim == 2:
-            controls = np.broadcast_to(controls[:, None], (controls.shape[0], x.shape[0], self.n_inputs))
+            shape = (controls.shape[0], x.shape[0], self.n_inputs)
+            controls = np.broadcast_to(controls[:, None], shape)
         out = np.empty((controls.shape[0] + 1, *x.shape))
         out[0] = x
         for t in range(controls.shape[0]):

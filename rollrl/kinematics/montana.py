@@ -76,13 +76,14 @@ class MontanaContact(DriftlessSystem):
         return gf.curvature + Rp @ go.curvature @ Rp
 
     def vector_fields(self, x: np.ndarray) -> np.ndarray:
+        """Montana's fields (module doc), [B, 5] -> [B, m, 5]; raises where K_r is singular."""
         gf, go = self.contact_geometry(x)
         Rp = _r_psi(x[..., 4])
         Kr = gf.curvature + Rp @ go.curvature @ Rp
         det = Kr[..., 0, 0] * Kr[..., 1, 1] - Kr[..., 0, 1] * Kr[..., 1, 0]
-        scale = np.maximum(np.abs(Kr).max(axis=(-1, -2)), 1e-300) ** 2
-        if np.any(np.abs(det) <= 1e-12 * scale):
-            i = int(np.argmin(np.abs(det) / scale))
+        singular = np.abs(det) <= 1e-12 * np.abs(Kr).max(axis=(-1, -2)) ** 2
+        if np.any(singular):
+            i = int(np.argmax(singular))
             raise SingularConfigurationError(
                 f"MontanaContact: relative curvature K_r is singular (det {det[i]:.3g}) at state "
                 f"{x[i]}: the surfaces osculate and the contact is not determined by ω"

@@ -60,7 +60,7 @@ class Plates(DriftlessSystem):
         if self.moving_lower:
             self.config_dim = 9
 
-    # -- geometry of a state ------------------------------------------------------------------
+    # -- geometry of a state --
     def contacts(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World contact points (c_top, c_bot), each [B, 3]."""
         R = self.rotation(x)
@@ -107,11 +107,14 @@ class Plates(DriftlessSystem):
         return self.pack(R, np.concatenate([o, p_top, p_bot], axis=1))
 
     def validate_state(self, x: np.ndarray) -> None:
+        """Reject states whose gap (upper plate height) is not positive."""
         gap = x[..., 14]
         if np.any(gap <= 0):
-            raise InvalidInputError(f"Plates: the gap (state entry 14) must be > 0, got {gap.min()}")
+            raise InvalidInputError(
+                f"Plates: the gap (state entry 14) must be > 0, got {gap.min()}"
+            )
 
-    # -- kinematics -------------------------------------------------------------------------------
+    # -- kinematics --
     def rates(self, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
         """Named rates of states x under inputs u: ġ, ω, ȯ and the contacts (all batched)."""
         c_top, c_bot = self.contacts(x)
@@ -136,12 +139,14 @@ class Plates(DriftlessSystem):
         return {"gdot": gdot, "omega": omega, "odot": odot, "c_top": c_top, "c_bot": c_bot, "d": d}
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Tangent velocity (ω, ȯ, ṗ_top, ṗ_bot) [B, 11] of states x under inputs u."""
         r = self.rates(x, u)
         v = u[..., 0:2]
         w = u[..., 2:4] if self.moving_lower else np.zeros_like(v)
         return np.concatenate([r["omega"], r["odot"], v, r["gdot"][..., None], w], axis=-1)
 
     def vector_fields(self, x: np.ndarray) -> np.ndarray:
+        """The fields gᵢ(x), [B, 17] -> [B, m, 11]."""
         # The velocity is linear in u: evaluate it on the unit inputs (one batched call).
         B, m = x.shape[0], self.n_inputs
         xs = np.repeat(x, m, axis=0)
@@ -183,13 +188,15 @@ class PlateBall(DriftlessSystem):
         self._g = g
 
     def vector_fields(self, x: np.ndarray) -> np.ndarray:
+        """The constant fields, [B, 17] -> [B, m, 11]."""
         return np.broadcast_to(self._g, (x.shape[0], *self._g.shape))
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Velocity u @ g: [B, m] -> [B, 11]."""
         return u @ self._g
 
     def initial_state(self, orientation=(1.0, 0.0, 0.0, 0.0), position_xy=(0.0, 0.0), batch=None):
-        """A state with the ball's bottom contact at ``position_xy``; see :meth:`Plates.initial_state`."""
+        """A state with the bottom contact at ``position_xy``; see :meth:`Plates.initial_state`."""
         R = quat_to_matrix(np.atleast_2d(np.asarray(orientation, dtype=np.float64)))
         if batch is not None:
             R = np.broadcast_to(R, (batch, 3, 3)).copy()
