@@ -72,6 +72,10 @@ class Plates(DriftlessSystem):
         c_bot = o + np.einsum("...ij,...j->...i", R, s_bot)
         return c_top, c_bot
 
+    def lower_contact_xy(self, x: np.ndarray) -> np.ndarray:
+        """(x, y) of the contact on the lower plate, world frame, [B, 2]."""
+        return self.contacts(x)[1][..., :2]
+
     def width(self, R: np.ndarray) -> np.ndarray:
         """Width of the object along e_z, h(n) + h(−n), for orientations R [B, 3, 3]."""
         n = R[..., 2, :]
@@ -194,6 +198,10 @@ class PlateBall(DriftlessSystem):
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Velocity u @ g: [B, m] -> [B, 11]."""
         return u @ self._g
+
+    def lower_contact_xy(self, x: np.ndarray) -> np.ndarray:
+        """(x, y) of the contact on the lower plate (below the centre), [B, 2]."""
+        return x[..., 9:11]
 
     def initial_state(self, orientation=(1.0, 0.0, 0.0, 0.0), position_xy=(0.0, 0.0), batch=None):
         """A state with the bottom contact at ``position_xy``; see :meth:`Plates.initial_state`."""

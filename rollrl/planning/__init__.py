@@ -1,0 +1,23 @@
+"""Motion planning for rolling: control bases, endpoint map, continuation, shooting, policies."""
+
+from rollrl.planning.bases import ControlBasis, FourierBasis, PiecewiseConstantBasis
+from rollrl.planning.continuation import ContinuationConfig, ContinuationPlanner
+from rollrl.planning.endpoint import EndpointMap
+from rollrl.planning.goals import OrientationContactGoal, OrientationGoal
+from rollrl.planning.plan import Plan
+from rollrl.planning.policy import PlannerPolicy
+from rollrl.planning.shooting import ShootingPlanner
+
+__all__ = [
+    "ContinuationConfig",
+    "ContinuationPlanner",
+    "ControlBasis",
+    "EndpointMap",
+    "FourierBasis",
+    "OrientationContactGoal",
+    "OrientationGoal",
+    "PiecewiseConstantBasis",
+    "Plan",
+    "PlannerPolicy",
+    "ShootingPlanner",
+]

@@ -1,0 +1,113 @@
+"""The endpoint map E(x₀, λ) = x(T) of a driftless system under a control basis, and its Jacobian.
+
+Notation (DESIGN §3.8): λ ∈ R^P coefficients of a :class:`~rollrl.planning.bases.ControlBasis`;
+the controls are executed piecewise-constant on ``n_steps`` intervals of length dt = T/n_steps;
+E(x₀, λ) is the state after them; r(λ) = goal.residual(E(x₀, λ)) ∈ R^k; J = ∂r/∂λ ∈ R^{k×P}.
+
+The Jacobian is taken by batched central differences: the 2P perturbed coefficient vectors are
+rolled out as one batch.  Chosen by measurement over forward sensitivities: a batched rollout of
+2P + 1 states costs only a few single rollouts (``benchmarks/bench_kinematics.py``: the
+plate–ball step is ~50× cheaper per state at batch 64 than at batch 1), and it works unchanged for
+every system, including those whose fields come from an iterative support solve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rollrl._validation import as_array, positive
+from rollrl.errors import InvalidInputError, RollrlError
+from rollrl.kinematics.base import DriftlessSystem
+from rollrl.planning.bases import ControlBasis
+
+
+class EndpointMap:
+    """E(x₀, λ) for a system and a basis, executed on a grid of ``n_steps`` intervals.
+
+    Args:
+        system: the driftless system.
+        basis: control basis with ``basis.n_inputs == system.n_inputs``.
+        n_steps: control intervals on [0, T].
+        substeps: integrator steps per interval (ignored for exact invariant fields).
+        fd_step: central-difference step on λ for the Jacobian.
+    """
+
+    def __init__(
+        self,
+        system: DriftlessSystem,
+        basis: ControlBasis,
+        n_steps: int = 40,
+        substeps: int = 1,
+        fd_step: float = 1e-6,
+    ):
+        if basis.n_inputs != system.n_inputs:
+            raise InvalidInputError(
+                f"basis has {basis.n_inputs} inputs but {type(system).__name__} has "
+                f"{system.n_inputs}"
+            )
+        if int(n_steps) < 1 or int(substeps) < 1:
+            raise InvalidInputError(f"n_steps and substeps must be ≥ 1, got {n_steps}, {substeps}")
+        self.system = system
+        self.basis = basis
+        self.n_steps = int(n_steps)
+        self.substeps = int(substeps)
+        self.fd_step = positive("fd_step", fd_step)
+        self.dt = basis.horizon / self.n_steps
+        self._phi = basis.functions(basis.grid_times(self.n_steps))  # [n_steps, p]
+
+    def with_steps(self, n_steps: int) -> EndpointMap:
+        """The same map with the same dt over ``n_steps`` intervals (horizon n_steps·dt)."""
+        basis = self.basis.with_horizon(int(n_steps) * self.dt)
+        return EndpointMap(self.system, basis, int(n_steps), self.substeps, self.fd_step)
+
+    def grid_controls(self, lam: np.ndarray) -> np.ndarray:
+        """Controls on the grid, λ [B, P] -> [n_steps, B, m]."""
+        Lam = lam.reshape(lam.shape[0], self.basis.n_inputs, self.basis.size)
+        return np.einsum("tj,bij->tbi", self._phi, Lam)
+
+    def trajectory(self, x0: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """States on the grid, [n_steps + 1, B, S], for x₀ [S] or [B, S] and λ [B, P]."""
+        x0 = self.system.check_state(x0, "x0")
+        lam = as_array("lam", lam, (self.basis.n_coefficients,))
+        lam = np.atleast_2d(lam)
+        x = np.broadcast_to(x0, (lam.shape[0], x0.shape[-1])).copy()
+        u = self.grid_controls(lam)
+        out = np.empty((self.n_steps + 1, *x.shape))
+        out[0] = x
+        for t in range(self.n_steps):
+            x = self.system.step(x, u[t], self.dt, self.substeps, validate=False)
+            out[t + 1] = x
+        return out
+
+    def endpoint(self, x0: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """E(x₀, λ), [B, S] for λ [B, P] (x₀ a single state [S] or [1, S], already valid)."""
+        x = np.broadcast_to(x0, (lam.shape[0], x0.shape[-1])).copy()
+        u = self.grid_controls(lam)
+        for t in range(self.n_steps):
+            x = self.system.step(x, u[t], self.dt, self.substeps, validate=False)
+        if not np.all(np.isfinite(x)):
+            raise RollrlError("the endpoint map produced a non-finite state")
+        return x
+
+    def residual_and_jacobian(
+        self, x0: np.ndarray, lam: np.ndarray, goal
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """r(λ) [k] and J = ∂r/∂λ [k, P] by batched central differences (one rollout)."""
+        P = lam.shape[-1]
+        h = self.fd_step * max(1.0, float(np.abs(lam).max()))
+        batch = np.empty((2 * P + 1, P))
+        batch[0] = lam
+        batch[1 : P + 1] = lam + h * np.eye(P)
+        batch[P + 1 :] = lam - h * np.eye(P)
+        r = goal.residual(self.system, self.endpoint(x0, batch))
+        J = (r[1 : P + 1] - r[P + 1 :]).T / (2 * h)
+        return r[0], J
+
+    def residual(self, x0: np.ndarray, lam: np.ndarray, goal) -> np.ndarray:
+        """r(λ) for λ [B, P] -> [B, k]."""
+        return goal.residual(self.system, self.endpoint(x0, np.atleast_2d(lam)))
+
+    def plate_travel(self, lam: np.ndarray) -> float:
+        """Path length of the upper plate, Σ |v| dt over the grid (m), for one λ [P]."""
+        u = self.grid_controls(np.atleast_2d(lam))[:, 0, :2]
+        return float(np.sum(np.linalg.norm(u, axis=-1)) * self.dt)

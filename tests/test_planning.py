@@ -1,0 +1,219 @@
+"""Continuation planning, the shooting baseline and the planner-as-policy adapter (DESIGN §3.8)."""
+
+import numpy as np
+import pytest
+
+from rollrl.errors import InvalidInputError
+from rollrl.geometry import Ellipsoid
+from rollrl.geometry.so3 import exp_so3, matrix_to_quat, random_rotations, rotation_angle_between
+from rollrl.kinematics.montana import MontanaContact
+from rollrl.kinematics.plates import PlateBall, Plates
+from rollrl.planning import (
+    ContinuationConfig,
+    ContinuationPlanner,
+    EndpointMap,
+    FourierBasis,
+    OrientationContactGoal,
+    OrientationGoal,
+    PiecewiseConstantBasis,
+    PlannerPolicy,
+    ShootingPlanner,
+)
+
+R = 0.03
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(3)
+
+
+def ball_map(harmonics=3, n_steps=40):
+    return EndpointMap(PlateBall(R), FourierBasis(2, harmonics, 1.0), n_steps=n_steps)
+
+
+def test_fourier_basis_values_and_gram():
+    b = FourierBasis(2, harmonics=2, horizon=2.0)
+    phi = b.functions(np.array([0.0, 0.5]))
+    np.testing.assert_allclose(phi[0], [1, 1, 0, 1, 0])
+    w = 2 * np.pi / 2.0
+    np.testing.assert_allclose(phi[1], [1, np.cos(w * 0.5), np.sin(w * 0.5), np.cos(w), np.sin(w)])
+    lam = np.arange(10.0)
+    u = b.controls(lam, np.array([0.0]))
+    np.testing.assert_allclose(u[0], [0 + 1 + 3, 5 + 6 + 8])  # input-major layout
+    # On a fine grid the Gram matrix is T·diag(1, ½, ½, ½, ½).
+    em = EndpointMap(PlateBall(R), b, n_steps=400)
+    planner = ContinuationPlanner(em)
+    np.testing.assert_allclose(
+        planner._gram[:5, :5], 2.0 * np.diag([1, 0.5, 0.5, 0.5, 0.5]), atol=1e-12
+    )
+
+
+def test_piecewise_constant_basis():
+    b = PiecewiseConstantBasis(1, pieces=4, horizon=1.0)
+    u = b.controls(np.array([1.0, 2.0, 3.0, 4.0]), np.array([0.1, 0.3, 0.6, 0.99]))
+    np.testing.assert_allclose(u[:, 0], [1, 2, 3, 4])
+
+
+def test_jacobian_matches_independent_differences(rng):
+    em = ball_map()
+    goal = OrientationGoal(random_rotations(1, rng)[0])
+    x0 = PlateBall(R).initial_state()
+    lam = rng.standard_normal(14) * 0.05
+    r, J = em.residual_and_jacobian(x0, lam, goal)
+    h = 1e-7
+    for j in (0, 3, 9):
+        e = np.zeros(14)
+        e[j] = h
+        fd = (em.residual(x0, lam + e, goal)[0] - r) / h
+        np.testing.assert_allclose(J[:, j], fd, rtol=1e-4, atol=1e-6)
+
+
+def _execute(system, x0, plan):
+    """Run the plan's controls through the model independently of the planner."""
+    return system.rollout(x0, plan.controls, plan.dt)[-1]
+
+
+@pytest.mark.parametrize("goal_kind", ["orientation", "orientation+contact"])
+def test_plate_ball_plan_reaches_goal_when_executed(goal_kind, rng):
+    sys = PlateBall(R)
+    planner = ContinuationPlanner(ball_map())
+    x0 = sys.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    for _ in range(5):
+        R_goal = random_rotations(1, rng)[0]
+        if goal_kind == "orientation":
+            goal = OrientationGoal(R_goal)
+        else:
+            goal = OrientationContactGoal(R_goal, rng.uniform(-0.05, 0.05, 2), length_scale=R)
+        plan = planner.plan(x0, goal)
+        assert plan.success, plan.reason
+        x_end = _execute(sys, x0, plan)
+        err = rotation_angle_between(sys.rotation(x_end)[0], R_goal)
+        assert err < 1e-6
+        assert abs(err - plan.errors["orientation_error"]) < 1e-9
+        if goal_kind != "orientation":
+            assert np.linalg.norm(x_end[0, 9:11] - goal.contact_xy) < 1e-7
+        assert plan.diagnostics["plate_travel"] == pytest.approx(plan.plate_travel)
+        assert plan.trajectory.shape == (41, 17)
+
+
+def test_ellipsoid_plan_reaches_goal_when_executed(rng):
+    sys = Plates(Ellipsoid((0.035, 0.03, 0.022)))
+    planner = ContinuationPlanner(EndpointMap(sys, FourierBasis(2, 3, 1.0), n_steps=30))
+    x0 = sys.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    R_goal = random_rotations(1, rng)[0]
+    plan = planner.plan(x0, OrientationGoal(R_goal))
+    assert plan.success, plan.reason
+    x_end = _execute(sys, x0, plan)
+    assert rotation_angle_between(sys.rotation(x_end)[0], R_goal) < 1e-6
+    # The plan does not exploit integration error: integrated 8× finer it still lands close.
+    x_fine = sys.rollout(x0, plan.controls, plan.dt, substeps=8)[-1]
+    assert rotation_angle_between(sys.rotation(x_fine)[0], R_goal) < 1e-4
+    _, c_bot = sys.contacts(plan.trajectory)
+    assert np.abs(c_bot[:, 2]).max() < 1e-6
+
+
+def test_randomized_remedy_recovers_from_rank_deficient_start():
+    """At λ = 0 the plate–ball's endpoint differential reaches only horizontal rotations."""
+    em = ball_map()
+    x0 = PlateBall(R).initial_state()
+    goal = OrientationGoal(exp_so3(np.array([0.0, 0.0, 1.0])))  # a vertical rotation
+    _, J = em.residual_and_jacobian(x0, np.zeros(14), goal)
+    assert np.linalg.matrix_rank(J, tol=1e-8) == 2
+    off = ContinuationPlanner(em, ContinuationConfig(perturb=False))
+    plan = off.plan(x0, goal, lam0=np.zeros(14))
+    assert not plan.success and "rank-deficient" in plan.reason
+    on = ContinuationPlanner(em)
+    plan = on.plan(x0, goal, lam0=np.zeros(14))
+    assert plan.success, plan.reason
+    assert plan.diagnostics["perturbations"] >= 1
+
+
+def test_unreachable_goal_is_a_diagnosed_failure():
+    """With constant controls only straight rolls are reachable: no vertical rotation."""
+    em = ball_map(harmonics=0)
+    planner = ContinuationPlanner(em)
+    x0 = PlateBall(R).initial_state()
+    plan = planner.plan(x0, OrientationGoal(exp_so3(np.array([0.0, 0.0, 1.0]))))
+    assert not plan.success
+    assert plan.reason != "converged"
+    assert plan.errors["orientation_error"] > 0.1
+
+
+def test_budget_exhausted_is_reported(rng):
+    planner = ContinuationPlanner(ball_map(), ContinuationConfig(max_jacobians=2))
+    plan = planner.plan(PlateBall(R).initial_state(), OrientationGoal(random_rotations(1, rng)[0]))
+    assert not plan.success and "budget" in plan.reason
+
+
+def test_bad_input_is_named():
+    planner = ContinuationPlanner(ball_map())
+    x0 = PlateBall(R).initial_state()
+    with pytest.raises(InvalidInputError, match="orientation"):
+        OrientationGoal(np.ones((3, 3)))
+    with pytest.raises(InvalidInputError, match="x0"):
+        planner.plan(np.full(17, np.nan), OrientationGoal([1, 0, 0, 0]))
+    with pytest.raises(InvalidInputError, match="lam0"):
+        planner.plan(x0, OrientationGoal([1, 0, 0, 0]), lam0=np.zeros(3))
+    with pytest.raises(InvalidInputError, match="inputs"):
+        EndpointMap(PlateBall(R), FourierBasis(3, 2, 1.0))
+    with pytest.raises(InvalidInputError, match="tol"):
+        ContinuationConfig(tol=0.0)
+    montana = EndpointMap(
+        MontanaContact(Ellipsoid((1, 1, 1)), Ellipsoid((1, 1, 1))), FourierBasis(2, 1, 1.0)
+    )
+    with pytest.raises(InvalidInputError, match="no orientation"):
+        ContinuationPlanner(montana).plan(
+            np.array([0.1, 0.2, 0.3, 0.1, 0.0]), OrientationGoal([1, 0, 0, 0])
+        )
+
+
+def test_plans_are_reproducible(rng):
+    goal = OrientationGoal(random_rotations(1, rng)[0])
+    x0 = PlateBall(R).initial_state()
+    a = ContinuationPlanner(ball_map(), seed=4).plan(x0, goal)
+    b = ContinuationPlanner(ball_map(), seed=4).plan(x0, goal)
+    np.testing.assert_array_equal(a.coefficients, b.coefficients)
+
+
+def test_shooting_baseline_solves_an_easy_goal(rng):
+    sh = ShootingPlanner(ball_map())
+    x0 = PlateBall(R).initial_state()
+    R_goal = exp_so3(np.array([0.3, -0.2, 0.1]))
+    plan = sh.plan(x0, OrientationGoal(R_goal))
+    assert plan.success, plan.reason
+    assert (
+        rotation_angle_between(PlateBall(R).rotation(_execute(PlateBall(R), x0, plan))[0], R_goal)
+        < 1e-6
+    )
+
+
+def _run_policy(policy, true_sys, x0, goal, steps):
+    policy.reset(x0, goal)
+    x = x0
+    dt = policy.planner.emap.dt
+    for _ in range(steps):
+        a, _ = policy.predict(x[0])
+        x = true_sys.step(x, a[None] * (policy.max_speed or 1.0), dt)
+    return rotation_angle_between(true_sys.rotation(x)[0], goal.orientation)
+
+
+def test_policy_adapter_open_loop_and_replanning(rng):
+    goal = OrientationGoal(random_rotations(1, rng)[0])
+    x0 = PlateBall(R).initial_state()
+    planner = ContinuationPlanner(ball_map())
+    # Exact model: open loop reaches the goal.
+    err = _run_policy(PlannerPolicy(planner, max_speed=0.1), PlateBall(R), x0, goal, 40)
+    assert err < 1e-6
+    # Model error (the true ball is 5 % larger): open loop misses, re-planning recovers.
+    true = PlateBall(1.05 * R)
+    err_open = _run_policy(PlannerPolicy(planner), true, x0, goal, 40)
+    err_replan = _run_policy(
+        PlannerPolicy(planner, mode="replan", replan_every=10), true, x0, goal, 160
+    )
+    assert err_open > 0.02, err_open
+    assert err_replan < 1e-3, err_replan
+    with pytest.raises(InvalidInputError, match="mode"):
+        PlannerPolicy(planner, mode="closed")
+    with pytest.raises(InvalidInputError, match="before reset"):
+        PlannerPolicy(planner).predict(x0[0])
