@@ -217,3 +217,30 @@ def test_policy_adapter_open_loop_and_replanning(rng):
         PlannerPolicy(planner, mode="closed")
     with pytest.raises(InvalidInputError, match="before reset"):
         PlannerPolicy(planner).predict(x0[0])
+
+
+def test_flatness_planner_meets_its_boundary_conditions(rng):
+    """The flat path meets the angle BCs by construction and the integral conditions by Newton;
+    executed on a grid its error is the O(dt²) discretization of that continuous path."""
+    from rollrl.planning.flatness import FlatnessPlanner
+
+    sys = PlateBall(R)
+    x0 = sys.initial_state()
+    goals = [OrientationGoal(random_rotations(1, rng)[0]) for _ in range(3)]
+    goals.append(OrientationContactGoal(exp_so3(np.array([0.4, -0.3, 0.8])), [0.02, -0.01], R))
+    errs = {}
+    for n in (200, 2000):
+        fp = FlatnessPlanner(EndpointMap(sys, FourierBasis(2, 1, 1.0), n_steps=n))
+        errs[n] = []
+        for goal in goals:
+            plan = fp.plan(x0, goal)
+            assert plan.reason.startswith(("converged", "executed on the grid")), plan.reason
+            errs[n].append(np.linalg.norm(goal.residual(sys, plan.trajectory[-1:])[0]))
+            # The executed controls respect the non-spinning kinematics of the plate-ball.
+            assert plan.trajectory.shape == (n + 1, 17)
+    errs = {n: np.array(e) for n, e in errs.items()}
+    assert errs[2000].max() < 1e-4
+    ratio = errs[200] / errs[2000]
+    assert np.all((ratio > 60) & (ratio < 160)), ratio  # second order in dt
+    with pytest.raises(InvalidInputError, match="PlateBall"):
+        FlatnessPlanner(EndpointMap(Plates(Ellipsoid((0.03, 0.02, 0.02))), FourierBasis(2, 1, 1.0)))

@@ -199,3 +199,16 @@ def test_singular_configuration_raises():
     x = sys.initial_state(matrix_to_quat(tilt))
     with pytest.raises(SingularConfigurationError, match="parallel to the plates"):
         sys.step(x, [0.1, 0.0], 0.1)
+
+
+def test_plate_ball_agrees_with_kiss_parallel_planes(rng):
+    """Two independent write-ups of the ball between parallel plates (DESIGN §3.2 and Kiss)."""
+    from rollrl.kinematics.kiss import BallBetweenParallelPlanes
+
+    kiss, ball = BallBetweenParallelPlanes(R_BALL), PlateBall(R_BALL)
+    q = matrix_to_quat(random_rotations(5, rng))
+    xk, xb = kiss.initial_state(q), ball.initial_state(q)
+    for u in random_walk(rng, 50, 5):
+        xk, xb = kiss.step(xk, u, 0.05), ball.step(xb, u, 0.05)
+    assert rotation_angle_between(kiss.rotation(xk), ball.rotation(xb)).max() < 1e-12
+    np.testing.assert_allclose(kiss.centre(xk)[:, :2], xb[:, 9:11], atol=1e-14)

@@ -15,6 +15,17 @@ from scipy.spatial.transform import Rotation
 from rollrl._validation import as_array
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis, [..., 3] x [..., 3] -> [..., 3].
+
+    Component-wise, because ``np.cross`` spends most of its time in axis bookkeeping on the
+    small batches of the kinematics' hot path.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def hat(w: np.ndarray) -> np.ndarray:
     """Skew matrix [w]× with [w]× v = w × v.  w: [..., 3] -> [..., 3, 3]."""
     w = np.asarray(w, dtype=np.float64)

@@ -179,6 +179,8 @@ class DriftlessSystem(ABC):
             SingularConfigurationError: the model is singular along the way (e.g. d_z → 0).
         """
         if validate:
+            if int(substeps) < 1:
+                raise InvalidInputError(f"substeps must be ≥ 1, got {substeps}")
             dt = positive("dt", dt)
             x = self.check_state(x)
             u = self.check_input(u, x.shape[0])

@@ -28,7 +28,7 @@ import numpy as np
 
 from rollrl._validation import positive
 from rollrl.errors import InvalidInputError, SingularConfigurationError
-from rollrl.geometry.so3 import quat_to_matrix
+from rollrl.geometry.so3 import cross, quat_to_matrix
 from rollrl.geometry.surface import Surface
 from rollrl.kinematics.base import DriftlessSystem
 
@@ -135,9 +135,9 @@ class Plates(DriftlessSystem):
         vr = v - w
         gdot = -(d[..., 0] * vr[..., 0] + d[..., 1] * vr[..., 1]) / d[..., 2]
         rel = np.concatenate([vr, gdot[..., None]], axis=-1)
-        omega = np.cross(d, rel) / (dn * dn)[..., None]
+        omega = cross(d, rel) / (dn * dn)[..., None]
         o = x[..., 9:12]
-        odot = np.concatenate([w, np.zeros_like(gdot)[..., None]], axis=-1) + np.cross(
+        odot = np.concatenate([w, np.zeros_like(gdot)[..., None]], axis=-1) + cross(
             omega, o - c_bot
         )
         return {"gdot": gdot, "omega": omega, "odot": odot, "c_top": c_top, "c_bot": c_bot, "d": d}
