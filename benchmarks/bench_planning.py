@@ -158,8 +158,8 @@ def main() -> None:
     args = parser.parse_args()
     results = {}
     print(
-        f"| set | planner | success | error median (rad) | error p95 | Jacobians | "
-        f"time median (ms) | time p95 | travel median (m) | travel/2L* median, max |"
+        "| set | planner | success | error median (rad) | error p95 | Jacobians | "
+        "time median (ms) | time p95 | travel median (m) | travel/2L* median, max |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in args.sets:

@@ -16,7 +16,7 @@ from rollrl._validation import as_array
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis, [..., 3] x [..., 3] -> [..., 3].
+    """Cross product a × b over the last axis, [..., 3] x [..., 3] -> [..., 3].
 
     Component-wise, because ``np.cross`` spends most of its time in axis bookkeeping on the
     small batches of the kinematics' hot path.

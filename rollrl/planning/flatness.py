@@ -69,7 +69,8 @@ class FlatnessPlanner:
         sys = endpoint_map.system
         if not isinstance(sys, PlateBall) or sys.moving_lower:
             raise InvalidInputError(
-                f"FlatnessPlanner needs a PlateBall with a fixed lower plate, got {type(sys).__name__}"
+                "FlatnessPlanner needs a PlateBall with a fixed lower plate, got "
+                f"{type(sys).__name__}"
             )
         self.emap = endpoint_map
         self.radius = sys.radius
@@ -189,7 +190,10 @@ class FlatnessPlanner:
             if best is not None and best[0] < 1e-10:
                 break
         if best is None:
-            reason = f"the flat path leaves the safe band of the chart (|sin θ'|, |cos θ'| ≤ {self.margin})"
+            reason = (
+                "the flat path leaves the safe band of the chart "
+                f"(|sin θ'|, |cos θ'| ≤ {self.margin})"
+            )
             controls = np.zeros((emap.n_steps, 2))
         else:
             _, ends, coef, margin = best
