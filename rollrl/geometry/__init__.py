@@ -1,6 +1,23 @@
 """Surfaces, their differential geometry (Montana's M, K, T) and support maps; rotations."""
 
 from rollrl.geometry.analytic import Ellipsoid, Plane, Sphere
+from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
+from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
+from rollrl.geometry.star import ConvexityReport, StarSurface
 from rollrl.geometry.surface import ContactGeometry, Surface, SurfaceJet
 
-__all__ = ["ContactGeometry", "Ellipsoid", "Plane", "Sphere", "Surface", "SurfaceJet"]
+__all__ = [
+    "ContactGeometry",
+    "ConvexityReport",
+    "Ellipsoid",
+    "HarmonicsJet",
+    "Plane",
+    "ProfileJet",
+    "Sphere",
+    "StarSurface",
+    "Surface",
+    "SurfaceJet",
+    "SurfaceOfRevolution",
+    "n_coefficients",
+    "real_sph_harm",
+]

@@ -33,10 +33,9 @@ def direction_jet(uv: np.ndarray) -> SurfaceJet:
 
 def direction_parameters(n: np.ndarray) -> np.ndarray:
     """Inverse of the direction chart: (azimuth, elevation) of n, [..., 3] -> [..., 2]."""
-    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    return np.stack(
-        [np.arctan2(n[..., 1], n[..., 0]), np.arcsin(np.clip(n[..., 2], -1.0, 1.0))], axis=-1
-    )
+    # atan2 rather than arcsin(n_z): arcsin loses half the digits near the poles (|n_z| → 1).
+    horizontal = np.hypot(n[..., 0], n[..., 1])
+    return np.stack([np.arctan2(n[..., 1], n[..., 0]), np.arctan2(n[..., 2], horizontal)], axis=-1)
 
 
 class Plane(Surface):
@@ -70,6 +69,7 @@ class Sphere(Surface):
     """Sphere of radius ``radius`` (m) about ``center``; chart by azimuth u and elevation v."""
 
     is_convex = True
+    centrally_symmetric = True
 
     def __init__(self, radius: float, center=(0.0, 0.0, 0.0)):
         self.radius = positive("radius", radius)
@@ -101,6 +101,7 @@ class Ellipsoid(Surface):
     """
 
     is_convex = True
+    centrally_symmetric = True
 
     def __init__(self, semi_axes, center=(0.0, 0.0, 0.0)):
         axes = as_array("semi_axes", semi_axes, (3,))

@@ -66,6 +66,14 @@ class ContactGeometry:
         return self.frame[..., :, 2]
 
 
+_POLE_OFFSET = 1e-7
+"""How far from a pole (rad) the support solve starts an unconverged point found at the pole."""
+
+
+#: Charts with |c_u × c_v| / max(|c_u|, |c_v|)² at or below this are treated as singular.
+SINGULAR_CHART_RATIO = 1e-10
+
+
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
@@ -81,7 +89,9 @@ def _inv2(A: np.ndarray) -> np.ndarray:
     return out / det[..., None, None]
 
 
-def contact_geometry_from_jet(jet: SurfaceJet, *, name: str = "surface") -> ContactGeometry:
+def contact_geometry_from_jet(
+    jet: SurfaceJet, *, name: str = "surface", strict: bool = True
+) -> ContactGeometry:
     """Montana's M, K, T and the Gauss frame from a chart's jet (formulas in the module doc).
 
     Raises:
@@ -90,11 +100,19 @@ def contact_geometry_from_jet(jet: SurfaceJet, *, name: str = "surface") -> Cont
     cross = np.cross(jet.c_u, jet.c_v)
     area = np.linalg.norm(cross, axis=-1)
     len_u = np.linalg.norm(jet.c_u, axis=-1)
-    scale = np.maximum(len_u * np.linalg.norm(jet.c_v, axis=-1), 1e-300)
-    if np.any(area <= 1e-12 * scale):
+    # Compare with the larger tangent squared: at a pole of a spherical chart c_u → 0 while
+    # staying orthogonal to c_v, so |c_u × c_v| / (|c_u||c_v|) would stay 1.
+    scale = np.maximum(len_u, np.linalg.norm(jet.c_v, axis=-1)) ** 2
+    ratio = area / np.maximum(scale, 1e-300)
+    # Non-strict callers (the support solve, grid checks) handle poles themselves and only
+    # need the frame to exist; strict callers (the kinematics) need trustworthy K and T.
+    limit = SINGULAR_CHART_RATIO if strict else 1e-300
+    if np.any(ratio <= limit):
+        i = int(np.argmin(ratio.reshape(-1)))
         raise SingularConfigurationError(
-            f"{name}: the chart is singular (c_u × c_v ≈ 0) at some points, e.g. a pole of a "
-            "spherical chart; move the contact off the pole or use another chart"
+            f"{name}: the chart is singular (|c_u × c_v| / max(|c_u|, |c_v|)² = "
+            f"{ratio.reshape(-1)[i]:.2e} ≤ {SINGULAR_CHART_RATIO:g}) at some points, e.g. a pole "
+            "of a spherical chart; move the contact off the pole or use another chart"
         )
     n = cross / area[..., None]
     x = jet.c_u / len_u[..., None]
@@ -116,6 +134,20 @@ def contact_geometry_from_jet(jet: SurfaceJet, *, name: str = "surface") -> Cont
     return ContactGeometry(point=jet.c, frame=frame, metric=M, curvature=K, torsion=T)
 
 
+def _select(keep: np.ndarray, old: ContactGeometry, new: ContactGeometry) -> ContactGeometry:
+    """Entry-wise ``old`` where ``keep`` ([...]) else ``new``."""
+    return ContactGeometry(
+        *(
+            np.where(keep.reshape(keep.shape + (1,) * (a.ndim - keep.ndim)), a, b)
+            for a, b in zip(
+                (old.point, old.frame, old.metric, old.curvature, old.torsion),
+                (new.point, new.frame, new.metric, new.curvature, new.torsion),
+                strict=True,
+            )
+        )
+    )
+
+
 class Surface(ABC):
     """A regular surface given by a chart α = (u, v) -> c(α) in the body frame.
 
@@ -125,11 +157,22 @@ class Surface(ABC):
 
     Attributes:
         is_convex: True for a closed, strictly convex surface (support map defined).
+        centrally_symmetric: True when the surface is symmetric about a point (s(−n) = 2m − s(n)
+            for a fixed centre m): between plates its centre then moves at the mean plate
+            velocity, which removes two dimensions from the reachable configurations.
         name: a short human-readable name used in error messages.
+        azimuth_elevation_chart: True when α = (u, v) are the azimuth and elevation of a chart
+            c = F(d(u, v)) over the unit sphere, d = (cos v cos u, cos v sin u, sin v) (sphere,
+            ellipsoid, star-shaped bodies).  The default initial guess then reads n that way,
+            and the support solve steps on the sphere of directions d, which passes smoothly
+            over the poles v = ±π/2 where the chart itself is singular.  Set it False for any
+            other chart (the solve then steps in α directly).
     """
 
     is_convex: bool = False
+    centrally_symmetric: bool = False
     name: str = "surface"
+    azimuth_elevation_chart: bool = True
 
     @abstractmethod
     def jet(self, uv: np.ndarray) -> SurfaceJet:
@@ -148,9 +191,16 @@ class Surface(ABC):
         j = self.jet(self._uv(uv))
         return j.c_u, j.c_v
 
-    def geometry(self, uv: np.ndarray) -> ContactGeometry:
-        """All of Montana's quantities at once (cheapest when several are needed)."""
-        return contact_geometry_from_jet(self.jet(self._uv(uv)), name=self.name)
+    def geometry(self, uv: np.ndarray, *, strict: bool = True) -> ContactGeometry:
+        """All of Montana's quantities at once (cheapest when several are needed).
+
+        Args:
+            uv: chart parameters [..., 2].
+            strict: raise :class:`SingularConfigurationError` where the chart is near-singular
+                (|c_u × c_v| / max(|c_u|, |c_v|)² ≤ ``SINGULAR_CHART_RATIO``, e.g. at a pole,
+                where K and T are not trustworthy); False only checks the frame exists.
+        """
+        return contact_geometry_from_jet(self.jet(self._uv(uv)), name=self.name, strict=strict)
 
     def normal(self, uv: np.ndarray) -> np.ndarray:
         """Unit outward normal n, [..., 3]."""
@@ -192,7 +242,7 @@ class Surface(ABC):
         star-shaped bodies, most surfaces of revolution).  Override where that is wrong.
         """
         u = np.arctan2(n[..., 1], n[..., 0])
-        v = np.arcsin(np.clip(n[..., 2], -1.0, 1.0))
+        v = np.arctan2(n[..., 2], np.hypot(n[..., 0], n[..., 1]))  # exact near the poles
         return np.stack([u, v], axis=-1)
 
     def support_parameters(
@@ -210,29 +260,54 @@ class Surface(ABC):
         halved while it does not reduce the angle between n(α) and n*.  Warm-started from
         ``uv0`` (e.g. the previous step's contact) or :meth:`initial_parameters`.
 
+        On an azimuth–elevation chart (:attr:`azimuth_elevation_chart`) the step is taken on the
+        sphere of directions: d ← (d + t [d_u, d_v] δ)/|·| and α is read back from d.  Near a
+        pole δ_u grows like 1/cos v while d_u shrinks like cos v, so the move of d stays finite
+        and the iteration converges there as anywhere else (stepping in α instead behaves like
+        Newton in polar coordinates about the pole).  There the step also aims to turn n through
+        the whole angle θ to n* (the tangential part of n* has length sin θ only), and a point
+        found exactly at a pole, where K carries rounding errors of order one, is first moved
+        10⁻⁷ rad off it.  On other charts a point on the back side (n·n* < 0) jumps half way
+        round in u.
+
         Args:
             n: directions, [..., 3] (normalized here).
             uv0: warm start, [..., 2], optional.
             tol: convergence tolerance on the angle between n(α) and n (rad).
             max_iter: Newton iterations before giving up.
 
+        Returns:
+            α, [..., 2]; on an azimuth–elevation chart with u ∈ (−π, π], v ∈ [−π/2, π/2] once a
+            step has been taken.
+
         Raises:
             NonConvexSurfaceError: the surface is not convex.
             ConvergenceError: some directions did not converge (the message says which).
         """
+        from rollrl.geometry.analytic import direction_jet, direction_parameters  # import cycle
+
         self.require_convex()
         n = as_array("n", n, (3,))
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)
         uv = self.initial_parameters(n) if uv0 is None else as_array("uv0", uv0, (2,)).copy()
         uv = np.broadcast_to(uv, (*n.shape[:-1], 2)).copy()
+        on_sphere = self.azimuth_elevation_chart
 
         def angle_err(g: ContactGeometry) -> np.ndarray:
-            return np.linalg.norm(np.cross(g.normal, n), axis=-1) + np.maximum(
-                0.0, -_dot(g.normal, n)
-            )
+            """The angle between n(α) and n*, monotone over [0, π] (a sound merit function)."""
+            return np.arctan2(np.linalg.norm(np.cross(g.normal, n), axis=-1), _dot(g.normal, n))
 
-        g = contact_geometry_from_jet(self.jet(uv), name=self.name)
+        g = contact_geometry_from_jet(self.jet(uv), name=self.name, strict=False)
         err = angle_err(g)
+        if on_sphere:
+            # At a pole K is the ratio of quantities vanishing like cos² v and carries an O(1)
+            # rounding error; start unconverged points from just beside it instead.
+            v = uv[..., 1]
+            at_pole = (np.abs(np.cos(v)) < _POLE_OFFSET) & (err >= tol)
+            if np.any(at_pole):
+                uv[..., 1] = np.where(at_pole, np.sign(np.sin(v)) * (np.pi / 2 - _POLE_OFFSET), v)
+                g = contact_geometry_from_jet(self.jet(uv), name=self.name, strict=False)
+                err = angle_err(g)
         for _ in range(max_iter):
             if np.all(err < tol):
                 return uv
@@ -244,23 +319,45 @@ class Surface(ABC):
                     f"{self.name}: curvature form not positive definite during the support solve "
                     f"(det K M = {det.min():.3g}); the surface is not strictly convex"
                 )
-            delta = np.einsum("...ij,...j->...i", _inv2(KM), tang)
-            # Back side (n·n* < 0): the tangential step points the wrong way; go half way round.
-            back = _dot(g.normal, n) < 0
-            delta = np.where(back[..., None], delta + np.array([np.pi, 0.0]), delta)
+            if on_sphere:
+                # Aim to turn n through the whole angle θ towards n* (|tang| = sin θ): the log
+                # map of the sphere of normals; the same step as before to first order in θ.
+                sin_err = np.linalg.norm(tang, axis=-1)
+                gain = np.where(sin_err > 0, err / np.maximum(sin_err, 1e-300), 1.0)
+                delta = np.einsum("...ij,...j->...i", _inv2(KM), tang * gain[..., None])
+                dj = direction_jet(uv)
+                move = dj.c_u * delta[..., :1] + dj.c_v * delta[..., 1:]  # tangent to S² at d
+                flip = (sin_err == 0) & (err > 1.0)  # exactly antipodal: no direction to turn
+
+                def trial_at(step, d=dj.c, move=move, flip=flip):
+                    return direction_parameters(
+                        np.where(flip[..., None], -d, d + step[..., None] * move)
+                    )
+
+                may_halve = ~flip
+            else:
+                delta = np.einsum("...ij,...j->...i", _inv2(KM), tang)
+                # Back side: the tangential step points the wrong way; go half way round.
+                back = _dot(g.normal, n) < 0
+                delta = np.where(back[..., None], delta + np.array([np.pi, 0.0]), delta)
+
+                def trial_at(step, uv=uv, delta=delta):
+                    return uv + step[..., None] * delta
+
+                may_halve = np.ones(err.shape, dtype=bool)
             step = np.ones(err.shape)
             for _ in range(30):
-                trial = uv + step[..., None] * delta
-                g_t = contact_geometry_from_jet(self.jet(trial), name=self.name)
+                trial = trial_at(step)
+                g_t = contact_geometry_from_jet(self.jet(trial), name=self.name, strict=False)
                 err_t = angle_err(g_t)
-                worse = (err_t >= err) & (err >= tol)
+                worse = (err_t >= err) & (err >= tol) & may_halve
                 if not np.any(worse):
                     break
                 step = np.where(worse, 0.5 * step, step)
             done = err < tol
             uv = np.where(done[..., None], uv, trial)
-            g = contact_geometry_from_jet(self.jet(uv), name=self.name)
-            err = angle_err(g)
+            g = _select(done, g, g_t)
+            err = np.where(done, err, err_t)
         if np.all(err < tol):
             return uv
         bad = int(np.argmax(err.reshape(-1)))

@@ -10,6 +10,13 @@
 """
 
 from rollrl.kinematics.base import DriftlessSystem
+from rollrl.kinematics.controllability import (
+    ControllabilityResult,
+    check_controllability,
+    hall_basis,
+    lie_brackets,
+    sample_states,
+)
 from rollrl.kinematics.kiss import (
     BallBetweenObliquePlanes,
     BallBetweenParallelPlanes,
@@ -29,9 +36,14 @@ __all__ = [
     "BallBetweenThreePlanes",
     "BallOnPlane",
     "BallOnPlaneRPY",
+    "ControllabilityResult",
     "DiskBetweenFingers",
     "DriftlessSystem",
     "MontanaContact",
     "PlateBall",
     "Plates",
+    "check_controllability",
+    "hall_basis",
+    "lie_brackets",
+    "sample_states",
 ]

@@ -47,7 +47,6 @@ class Plates(DriftlessSystem):
 
     has_rotation = True
     vector_dim = 8
-    config_dim = 7  # R (3), o_xy (2), p_top_xy (2); o_z and g are fixed by contact.
     state_names = ("o_x", "o_y", "o_z", "top_x", "top_y", "gap", "bot_x", "bot_y")
 
     def __init__(self, surface: Surface, moving_lower: bool = False, min_gap_ratio: float = 1e-3):
@@ -57,8 +56,11 @@ class Plates(DriftlessSystem):
         self.min_gap_ratio = positive("min_gap_ratio", min_gap_ratio)
         self.n_inputs = 4 if moving_lower else 2
         self.input_names = ("v_x", "v_y", "w_x", "w_y")[: self.n_inputs]
+        # R (3), o_xy (2), p_top_xy (2); o_z and g are fixed by contact.  A centrally symmetric
+        # body's centre moves at the mean plate velocity: two dimensions fewer.
+        self.config_dim = 5 if surface.centrally_symmetric else 7
         if self.moving_lower:
-            self.config_dim = 9
+            self.config_dim += 2
 
     # -- geometry of a state --
     def contacts(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,12 +165,14 @@ class PlateBall(DriftlessSystem):
 
     Same state and input layout as ``Plates(Sphere(r))``; the fields do not depend on the
     state (ω = (−v_y, v_x, 0)/(2r), ȯ = (v + w)/2, ġ = 0), so one exponential integrates a
-    constant input exactly.
+    constant input exactly.  The centre moves at the mean plate velocity, so p_top − 2o + p_bot
+    is conserved (a holonomic constraint) and ``config_dim`` is 5: R and o_xy (7 with a moving
+    lower plate, whose position adds two).
     """
 
     has_rotation = True
     vector_dim = 8
-    config_dim = 7
+    config_dim = 5
     fields_are_invariant = True
     state_names = Plates.state_names
 
@@ -178,7 +182,7 @@ class PlateBall(DriftlessSystem):
         self.n_inputs = 4 if moving_lower else 2
         self.input_names = ("v_x", "v_y", "w_x", "w_y")[: self.n_inputs]
         if self.moving_lower:
-            self.config_dim = 9
+            self.config_dim = 7
         g = np.zeros((self.n_inputs, 11))
         k = 1.0 / (2.0 * self.radius)
         # upper plate velocity v
