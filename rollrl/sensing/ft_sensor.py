@@ -50,8 +50,13 @@ class SensorNoise:
     """Quantization step of the torque channels, N·m (0: none)."""
 
     def __post_init__(self):
-        for name in ("force_std", "force_rel_std", "torque_std", "force_resolution",
-                     "torque_resolution"):
+        for name in (
+            "force_std",
+            "force_rel_std",
+            "torque_std",
+            "force_resolution",
+            "torque_resolution",
+        ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise InvalidInputError(f"SensorNoise.{name} must be a finite number ≥ 0, got {v}")

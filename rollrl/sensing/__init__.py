@@ -1,0 +1,27 @@
+"""Force/torque contact sensing, pose integration from sensing, exploration by rolling."""
+
+from rollrl.sensing.coverage import DirectionCoverage
+from rollrl.sensing.exploration import ExplorationResult, explore, pseudo_random_velocities
+from rollrl.sensing.ft_sensor import (
+    ContactEstimate,
+    ForceTorqueSensor,
+    SensorNoise,
+    Wrench,
+    squeeze_force,
+)
+from rollrl.sensing.pose import PoseIntegrator, angular_velocity_from_contacts, to_spherical
+
+__all__ = [
+    "ContactEstimate",
+    "DirectionCoverage",
+    "ExplorationResult",
+    "ForceTorqueSensor",
+    "PoseIntegrator",
+    "SensorNoise",
+    "Wrench",
+    "angular_velocity_from_contacts",
+    "explore",
+    "pseudo_random_velocities",
+    "squeeze_force",
+    "to_spherical",
+]
