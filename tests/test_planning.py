@@ -120,7 +120,7 @@ def test_randomized_remedy_recovers_from_rank_deficient_start():
     goal = OrientationGoal(exp_so3(np.array([0.0, 0.0, 1.0])))  # a vertical rotation
     _, J = em.residual_and_jacobian(x0, np.zeros(14), goal)
     assert np.linalg.matrix_rank(J, tol=1e-8) == 2
-    off = ContinuationPlanner(em, ContinuationConfig(perturb=False))
+    off = ContinuationPlanner(em, ContinuationConfig(perturb=False, restarts=0))
     plan = off.plan(x0, goal, lam0=np.zeros(14))
     assert not plan.success and "rank-deficient" in plan.reason
     on = ContinuationPlanner(em)

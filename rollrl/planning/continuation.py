@@ -55,10 +55,14 @@ class ContinuationConfig:
     """Random perturbations allowed before failing as rank-deficient."""
     energy_iters: int = 6
     """Null-space energy-reduction steps after convergence (0 to skip)."""
-    max_jacobians: int = 400
-    """Budget of Jacobian evaluations."""
+    max_jacobians: int = 600
+    """Budget of Jacobian evaluations in all."""
+    attempt_jacobians: int = 150
+    """Budget of one path attempt: a path that has not converged by then is restarted."""
     perturb: bool = True
     """Apply the randomized remedy at rank-deficient Jacobians."""
+    restarts: int = 3
+    """Restart the path from a new random guess this many times when it fails."""
 
     def __post_init__(self):
         for name in ("tol", "ds_initial", "ds_min", "rank_tol", "damping_cond", "control_scale"):
@@ -66,7 +70,9 @@ class ContinuationConfig:
                 raise InvalidInputError(
                     f"ContinuationConfig.{name} must be > 0, got {getattr(self, name)}"
                 )
-        for name in ("corrector_iters", "newton_iters", "max_jacobians"):
+        if int(self.restarts) < 0:
+            raise InvalidInputError(f"ContinuationConfig.restarts must be ≥ 0, got {self.restarts}")
+        for name in ("corrector_iters", "newton_iters", "max_jacobians", "attempt_jacobians"):
             if int(getattr(self, name)) < 1:
                 raise InvalidInputError(
                     f"ContinuationConfig.{name} must be ≥ 1, got {getattr(self, name)}"
@@ -158,6 +164,10 @@ class ContinuationPlanner:
         def jac(lam_):
             if stats["jacobian_evals"] >= cfg.max_jacobians:
                 raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
+            if stats["jacobian_evals"] - attempt_start[0] >= cfg.attempt_jacobians:
+                raise _Failure(
+                    f"path attempt exceeded {cfg.attempt_jacobians} Jacobian evaluations"
+                )
             stats["jacobian_evals"] += 1
             r_, J_ = emap.residual_and_jacobian(x0, lam_, goal)
             s_ = np.linalg.svd(J_ @ self._Linv_T, compute_uv=False)
@@ -177,8 +187,8 @@ class ContinuationPlanner:
                 r_, J_, ratio = jac(lam_)
             return lam_, r_, J_
 
-        reason = "converged"
-        try:
+        def lift(lam):
+            """Path lifting from λ to r = 0, then refinement; raises _Failure on failure."""
             lam, r0, J = regularize(lam)
             s, ds = 0.0, cfg.ds_initial
             while s < 1.0:
@@ -214,12 +224,28 @@ class ContinuationPlanner:
                         lam, r0_new, J = regularize(lam)
                         # Re-anchor the path at the perturbed point.
                         r0 = r0_new / max(1.0 - s, 1e-12)
-            # Final Newton refinement, with null-space steps that lower the energy while r → 0.
-            lam = self._refine(goal, lam, jac, stats)
-        except _Failure as exc:
-            reason = str(exc)
-        except _Budget as exc:
-            reason = str(exc)
+            # Final Newton refinement, with null-space steps that lower the energy.
+            return self._refine(goal, lam, jac, stats)
+
+        reason = "converged"
+        stats["restarts"] = 0
+        attempt_start = [0]
+        while True:
+            attempt_start[0] = stats["jacobian_evals"]
+            try:
+                lam = lift(lam)
+                reason = "converged"
+                break
+            except _Budget as exc:
+                reason = str(exc)
+                break
+            except _Failure as exc:
+                reason = str(exc)
+                if stats["restarts"] >= cfg.restarts:
+                    break
+                # Restart the path from a fresh random guess (another seeded draw).
+                stats["restarts"] += 1
+                lam = rng.standard_normal(P) * cfg.init_scale * cfg.control_scale
         # Decide success on a fresh rollout of what will be executed.
         traj = emap.trajectory(x0, lam[None])[:, 0]
         errors = {k: float(v[0]) for k, v in goal.errors(emap.system, traj[-1:]).items()}
@@ -245,28 +271,35 @@ class ContinuationPlanner:
         return delta if size <= radius else delta * (radius / size)
 
     def _refine(self, goal, lam, jac, stats) -> np.ndarray:
-        """Newton to |r| < tol/10, interleaved with steps −½(I − J⁺J)λ that lower λᵀGλ."""
+        """Newton to |r| < tol/10, then energy-lowering null-space steps.
+
+        The steps −½(I − J⁺J)λ lower λᵀGλ while Newton keeps r → 0.  Returns the lowest-energy
+        converged λ seen, so the energy steps never cost success.
+        """
         cfg = self.config
         energy_left = cfg.energy_iters
-        energy = lam @ self._gram @ lam
+        best, best_energy = None, np.inf
         r = None
         for _ in range(cfg.newton_iters + cfg.energy_iters):
             r, J, _ = jac(lam)
-            converged = np.linalg.norm(r) < 0.1 * cfg.tol
-            if converged and energy_left == 0:
-                return lam
+            energy = lam @ self._gram @ lam
+            if np.linalg.norm(r) < 0.1 * cfg.tol:
+                if energy >= 0.99 * best_energy:
+                    energy_left = 0  # no more progress in energy
+                if energy < best_energy:
+                    best, best_energy = lam, energy
+                if energy_left == 0:
+                    return best
             delta = self._step(J, -r, lam, stats)
-            if energy_left > 0:
+            if best is not None and energy_left > 0:
                 Jt = J @ self._Linv_T
                 z = self._L.T @ lam
                 z_null = z - np.linalg.pinv(Jt) @ (Jt @ z)
                 delta = delta - 0.5 * (self._Linv_T @ z_null)
                 energy_left -= 1
-                new_energy = (lam + delta) @ self._gram @ (lam + delta)
-                if new_energy > 0.99 * energy:
-                    energy_left = 0
-                energy = new_energy
             lam = lam + delta
+        if best is not None:
+            return best
         raise _Failure(
             f"Newton did not converge (|r| = {np.linalg.norm(r):.3g} after "
             f"{cfg.newton_iters} iterations)"
