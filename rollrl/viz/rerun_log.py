@@ -46,10 +46,12 @@ class RolloutRecorder:
         self._trail: dict[str, list[np.ndarray]] = {"upper": [], "lower": []}
         self.episode = -1
 
-    def start_episode(self, mesh: TriangleMesh, goal_orientation, reconstruction=None) -> None:
-        """Begin an episode: static meshes and the goal."""
+    def start_episode(
+        self, mesh: TriangleMesh, goal_orientation, reconstruction=None, label: str | None = None
+    ) -> None:
+        """Begin an episode (entities under ``label``, default ``episode_N``): meshes and goal."""
         self.episode += 1
-        prefix = f"episode_{self.episode}"
+        prefix = label or f"episode_{self.episode}"
         self._prefix = prefix
         self._trail = {"upper": [], "lower": []}
         self.rec.log(

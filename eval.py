@@ -1,0 +1,74 @@
+"""Evaluate checkpoints and planners head-to-head on seeded suites.
+
+Example: ``python eval.py --checkpoint runs/quickstart-seed0``.
+
+Thin entry point; everything lives in :mod:`rollrl.evaluation`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, evaluate, print the table; returns the exit code."""
+    from rollrl.evaluation import CONTENDERS, SUITES
+
+    suites = "\n".join(f"  {n}: {s.description}" for n, s in SUITES.items())
+    parser = argparse.ArgumentParser(
+        description=(
+            "Run a trained checkpoint and/or analytic contenders through the same loop on the "
+            "same seeded task suite; write results.json, results.md (table) and results.png "
+            "(success and error distribution)."
+        ),
+        epilog=f"suites:\n{suites}\ncontenders: {', '.join(CONTENDERS)}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--checkpoint", metavar="DIR", help="a run folder written by train.py")
+    parser.add_argument("--episodes", type=int, help="episodes (default: the config's/suite's)")
+    parser.add_argument("--suite", help="task suite (default: the checkpoint config's)")
+    parser.add_argument(
+        "--compare",
+        nargs="*",
+        metavar="NAME",
+        help="contenders beside the agent (default: the config's eval.compare)",
+    )
+    parser.add_argument("--out", metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="record the first episode of each contender for the rerun viewer",
+    )
+    parser.add_argument("--best", action="store_true", help="use the best periodic-eval weights")
+    parser.add_argument("--seed", type=int, default=0, help="seed of random contenders/planners")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+
+    from rollrl.errors import RollrlError
+    from rollrl.evaluation import evaluate, markdown_table
+
+    if args.checkpoint is None and not args.compare:
+        parser.error("give --checkpoint DIR and/or --compare NAMES")
+    try:
+        results, out = evaluate(
+            checkpoint=args.checkpoint,
+            suite=args.suite,
+            compare=args.compare,
+            episodes=args.episodes,
+            out=args.out,
+            rerun=args.rerun,
+            best=args.best,
+            seed=args.seed,
+            progress=not args.no_progress,
+        )
+    except RollrlError as exc:
+        print(f"eval.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown_table(results))
+    print(f"results: {out}/results.json, results.md, results.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

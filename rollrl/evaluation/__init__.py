@@ -1,0 +1,26 @@
+"""Evaluation: seeded task suites, contenders (agents, planners, baselines), reports."""
+
+from rollrl.evaluation.contenders import CONTENDERS, make_contender
+from rollrl.evaluation.headtohead import (
+    EpisodeRecord,
+    markdown_table,
+    run_contender,
+    summarize,
+    write_results,
+)
+from rollrl.evaluation.run import evaluate
+from rollrl.evaluation.suites import SUITES, Suite, get_suite
+
+__all__ = [
+    "CONTENDERS",
+    "SUITES",
+    "EpisodeRecord",
+    "Suite",
+    "evaluate",
+    "get_suite",
+    "make_contender",
+    "markdown_table",
+    "run_contender",
+    "summarize",
+    "write_results",
+]

@@ -1,0 +1,100 @@
+"""The contenders of a head-to-head: agents, planners and baselines as one kind of policy.
+
+Every contender is made for one env instance and has ``predict(observation) -> (action,
+state)``; :func:`make_contender` builds them by name:
+
+- ``agent``: the trained checkpoint, in the suite's env (sensing observations for PlateRoll);
+- ``continuation``: the continuation planner, open loop, on the true model (the oracle), in a
+  privileged env (true state and shape);
+- ``continuation-reconstructed``: open loop on the reconstructed shape and estimated pose;
+- ``continuation-replan``: re-plans from the estimated state every 5 steps, on the
+  reconstruction as it improves;
+- ``shooting``: scipy least-squares shooting, open loop, true model, privileged env;
+- ``random``: uniform random actions (seeded).
+
+For PlateBall the true state is what the gripper knows, so every env is the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollrl.errors import InvalidInputError
+
+CONTENDERS = (
+    "agent",
+    "continuation",
+    "continuation-reconstructed",
+    "continuation-replan",
+    "shooting",
+    "random",
+)
+
+
+@dataclass(frozen=True)
+class ContenderSpec:
+    """How a contender is built: its env must be privileged or not, and the planner mode."""
+
+    name: str
+    privileged: bool
+    planner: str | None = None
+    mode: str = "open_loop"
+
+
+_SPECS = {
+    "agent": ContenderSpec("agent", False),
+    "continuation": ContenderSpec("continuation", True, "continuation", "open_loop"),
+    "continuation-reconstructed": ContenderSpec(
+        "continuation-reconstructed", False, "continuation", "open_loop"
+    ),
+    "continuation-replan": ContenderSpec("continuation-replan", False, "continuation", "replan"),
+    "shooting": ContenderSpec("shooting", True, "shooting", "open_loop"),
+    "random": ContenderSpec("random", False),
+}
+
+
+def spec(name: str) -> ContenderSpec:
+    """The spec of a contender; unknown names raise, listing the known ones."""
+    if name not in _SPECS:
+        raise InvalidInputError(f"unknown contender {name!r}; choose from {', '.join(CONTENDERS)}")
+    return _SPECS[name]
+
+
+class RandomPolicy:
+    """Uniform random actions in the env's action space (seeded)."""
+
+    def __init__(self, env, seed: int = 0):
+        self.space = env.action_space
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """A uniform random action."""
+        low, high = self.space.low, self.space.high
+        return self.rng.uniform(low, high).astype(self.space.dtype), state
+
+
+def make_contender(name: str, env, agent=None, seed: int = 0, horizon_steps: int = 40):
+    """A policy for contender ``name`` acting in ``env`` (made with the contender's spec).
+
+    Args:
+        name: one of :data:`CONTENDERS`.
+        env: the env instance it will act in.
+        agent: the loaded :class:`~rollrl.training.AgentPolicy` (for ``agent``).
+        seed: seed of random contenders and planners.
+        horizon_steps: planning horizon in env steps.
+    """
+    s = spec(name)
+    if s.name == "agent":
+        if agent is None:
+            raise InvalidInputError("contender 'agent' needs --checkpoint")
+        return agent
+    if s.name == "random":
+        return RandomPolicy(env, seed)
+    from rollrl.envs.planner import planner_policy
+
+    settings = {"mode": s.mode, "horizon_steps": horizon_steps, "seed": seed}
+    if s.planner != "continuation":
+        settings["method"] = s.planner
+    return planner_policy(env, **settings)

@@ -1,0 +1,212 @@
+"""Head-to-head evaluation: every contender through the same loop on the same seeded suite.
+
+For each contender and each episode i of the suite: ``env.reset(seed, options)`` with the
+suite's episode i, then ``predict`` → ``env.step`` until the episode ends.  Recorded per episode:
+success, final orientation error (rad), plate travel (m), steps, wall time per decision (ms)
+and per episode (s).  Summaries: success rate, medians, and the 90th percentile error.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import rollrl  # noqa: F401  (registers the envs)
+from rollrl.evaluation.contenders import make_contender, spec
+from rollrl.evaluation.suites import Suite
+
+
+@dataclass
+class EpisodeRecord:
+    """One episode of one contender."""
+
+    success: bool
+    final_error: float
+    plate_travel: float
+    steps: int
+    decision_ms: float
+    decision_ms_max: float
+    episode_s: float
+    errors: list[float] = field(default_factory=list)
+
+
+def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
+    """The table row of a contender."""
+    a = lambda key: np.array([getattr(r, key) for r in records], dtype=float)  # noqa: E731
+    return {
+        "success_rate": float(a("success").mean()),
+        "final_error_median": float(np.median(a("final_error"))),
+        "final_error_p90": float(np.percentile(a("final_error"), 90)),
+        "plate_travel_median": float(np.median(a("plate_travel"))),
+        "steps_median": float(np.median(a("steps"))),
+        "decision_time_ms_median": float(np.median(a("decision_ms"))),
+        "decision_time_ms_max_median": float(np.median(a("decision_ms_max"))),
+        "episode_time_s_median": float(np.median(a("episode_s"))),
+        "episodes": len(records),
+    }
+
+
+def _env_for(suite: Suite, contender: str, env_kwargs: dict):
+    kwargs = {**env_kwargs, **suite.env_kwargs}
+    if suite.env_id.endswith("PlateRoll-v0"):
+        kwargs["privileged"] = spec(contender).privileged or kwargs.get("privileged", False)
+        if spec(contender).name == "agent":
+            kwargs["privileged"] = env_kwargs.get("privileged", False)
+    return gym.make(suite.env_id, **kwargs)
+
+
+def run_contender(
+    name: str,
+    suite: Suite,
+    episodes: int,
+    env_kwargs: dict,
+    agent=None,
+    seed: int = 0,
+    recorder=None,
+    record_episodes: int = 0,
+    progress: bool = True,
+) -> list[EpisodeRecord]:
+    """Run one contender on the first ``episodes`` episodes of the suite."""
+    env = _env_for(suite, name, env_kwargs)
+    core = env.unwrapped.core
+    n_objects = len(core.objects) if suite.env_id.endswith("PlateRoll-v0") else None
+    policy = make_contender(name, env, agent=agent, seed=seed)
+    out = []
+    for i in tqdm(range(episodes), desc=name, disable=not progress, leave=False):
+        reset_seed, options = suite.episode(i, n_objects)
+        obs, info = env.reset(seed=reset_seed, options=options)
+        record = recorder is not None and i < record_episodes
+        if record:
+            _start_recording(recorder, env, info, name, i)
+        t_episode = time.perf_counter()
+        decision, worst, steps = 0.0, 0.0, 0
+        errors = [float(info["orientation_error"])]
+        done = False
+        while not done:
+            t0 = time.perf_counter()
+            action, _ = policy.predict(obs, deterministic=True)
+            dt_decision = time.perf_counter() - t0
+            decision += dt_decision
+            worst = max(worst, dt_decision)
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            errors.append(float(info["orientation_error"]))
+            if record:
+                _record_step(recorder, env, info, steps)
+            done = terminated or truncated
+        out.append(
+            EpisodeRecord(
+                success=bool(info["is_success"]),
+                final_error=float(info["orientation_error"]),
+                plate_travel=float(info["plate_travel"]),
+                steps=steps,
+                decision_ms=1e3 * decision / max(steps, 1),
+                decision_ms_max=1e3 * worst,
+                episode_s=time.perf_counter() - t_episode,
+                errors=errors,
+            )
+        )
+    env.close()
+    return out
+
+
+def _start_recording(recorder, env, info, name, i):
+    from rollrl.geometry.mesh import surface_mesh
+
+    core = env.unwrapped.core
+    obj = (
+        core.objects[int(core.physics.object_index[0])]
+        if hasattr(core.physics, "object_index")
+        else core.objects[0]
+    )
+    recorder.start_episode(
+        surface_mesh(obj.surface, 3), info["goal_orientation"], label=f"{name}/episode_{i}"
+    )
+
+
+def _record_step(recorder, env, info, step):
+    core = env.unwrapped.core
+    c_top, c_bot = core.physics.contacts()
+    recorder.log_step(
+        step,
+        step * core.task.dt,
+        info["orientation"],
+        info["object_position"],
+        core.physics.plate_position()[0],
+        [c_top[0], c_bot[0]],
+        info["orientation_error"],
+    )
+
+
+def markdown_table(results: dict) -> str:
+    """The results as a markdown table."""
+    lines = [
+        f"Suite `{results['suite']}` ({results['episodes']} episodes): {results['description']}",
+        "",
+        "| contender | success | final error median (rad) | p90 (rad) | plate travel median (m)"
+        " | steps median | decision ms (mean per step) | slowest decision ms | episode s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results["contenders"].items():
+        lines.append(
+            f"| {name} | {r['success_rate']:.3f} | {r['final_error_median']:.3g} | "
+            f"{r['final_error_p90']:.3g} | {r['plate_travel_median']:.3f} | "
+            f"{r['steps_median']:.0f} | {r['decision_time_ms_median']:.3g} | "
+            f"{r['decision_time_ms_max_median']:.3g} | {r['episode_time_s_median']:.3g} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_results(results: dict, records: dict[str, list[EpisodeRecord]], path: Path) -> None:
+    """Success rates and the distribution of final errors, side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(results["contenders"])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    rates = [results["contenders"][n]["success_rate"] for n in names]
+    ax1.bar(range(len(names)), rates, color="tab:blue")
+    ax1.set_xticks(range(len(names)), names, rotation=30, ha="right")
+    ax1.set_ylim(0, 1.05)
+    ax1.set_ylabel("success rate")
+    ax1.set_title(f"{results['suite']}: success")
+    for name in names:
+        err = np.sort([r.final_error for r in records[name]])
+        ax2.step(
+            np.maximum(err, 1e-9), np.arange(1, len(err) + 1) / len(err), where="post", label=name
+        )
+    ax2.axvline(results["success_threshold"], color="k", ls=":", lw=1, label="threshold")
+    ax2.set_xscale("log")
+    ax2.set_xlabel("final orientation error (rad)")
+    ax2.set_ylabel("fraction of episodes ≤ error")
+    ax2.set_title("final error distribution")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_results(out: Path, results: dict, records: dict[str, list[EpisodeRecord]]) -> Path:
+    """results.json, results.md and results.png into ``out``, written whole or not at all."""
+    out = Path(out)
+    tmp = out.with_name(out.name + ".partial")
+    tmp.mkdir(parents=True, exist_ok=True)
+    (tmp / "results.json").write_text(json.dumps(results, indent=2))
+    (tmp / "results.md").write_text(markdown_table(results))
+    plot_results(results, records, tmp / "results.png")
+    episodes = {n: [r.__dict__ for r in recs] for n, recs in records.items()}
+    (tmp / "episodes.json").write_text(json.dumps(episodes))
+    if out.exists():
+        import shutil
+
+        shutil.rmtree(out)
+    tmp.rename(out)
+    return out

@@ -1,0 +1,104 @@
+"""``eval.py``'s work: a checkpoint and/or planners on a suite, written as results."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rollrl.errors import InvalidInputError
+from rollrl.evaluation.contenders import spec
+from rollrl.evaluation.headtohead import run_contender, summarize, write_results
+from rollrl.evaluation.suites import get_suite
+
+
+def evaluate(
+    checkpoint: str | Path | None = None,
+    suite: str | None = None,
+    compare: list[str] | None = None,
+    episodes: int | None = None,
+    out: str | Path | None = None,
+    rerun: str | Path | None = None,
+    best: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+) -> tuple[dict, Path]:
+    """Run the contenders on a suite and write results.json, results.md, results.png.
+
+    Args:
+        checkpoint: a run folder; its agent is the contender ``agent``.
+        suite: suite name; default the checkpoint config's ``eval.suite`` (or plateball-test).
+        compare: other contenders; default the config's ``eval.compare``.
+        episodes: episodes of the suite; default the config's (or the suite's).
+        out: output folder; default ``CHECKPOINT/eval-SUITE`` or ``results/SUITE``.
+        rerun: write the first episode of each contender to this .rrd file.
+        best: evaluate the best periodic-evaluation weights of the checkpoint.
+        seed: seed of random contenders and planners.
+        progress: progress bars.
+
+    Returns:
+        (results dict, output folder).
+    """
+    agent = None
+    env_kwargs: dict = {}
+    if checkpoint is not None:
+        from rollrl.training.checkpoint import load_agent
+
+        agent = load_agent(checkpoint, best=best)
+        cfg = agent.config
+        suite = suite or cfg.eval.suite
+        compare = cfg.eval.compare if compare is None else compare
+        episodes = episodes or cfg.eval.episodes
+        env_kwargs = dict(cfg.env.kwargs)
+        env_kwargs.pop("split", None)
+    if suite is None:
+        suite = "plateball-test"
+    s = get_suite(suite)
+    if agent is not None and agent.config.env.id != s.env_id:
+        raise InvalidInputError(
+            f"the checkpoint was trained on {agent.config.env.id}, suite {s.name!r} is for "
+            f"{s.env_id}: choose a suite of that env"
+        )
+    names = (["agent"] if agent is not None else []) + [c for c in (compare or []) if c != "agent"]
+    if not names:
+        raise InvalidInputError("nothing to evaluate: give --checkpoint and/or --compare NAMES")
+    for n in names:
+        spec(n)  # unknown names fail before any work
+    episodes = int(episodes or s.episodes)
+    if episodes < 1:
+        raise InvalidInputError(f"episodes must be ≥ 1, got {episodes}")
+    recorder = None
+    if rerun is not None:
+        from rollrl.viz import RolloutRecorder
+
+        recorder = RolloutRecorder(rerun)
+    records = {}
+    for name in names:
+        records[name] = run_contender(
+            name,
+            s,
+            episodes,
+            env_kwargs,
+            agent=agent,
+            seed=seed,
+            recorder=recorder,
+            record_episodes=1,
+            progress=progress,
+        )
+    if recorder is not None:
+        recorder.close()
+    import gymnasium as gym
+
+    probe = gym.make(s.env_id, **{**env_kwargs, **s.env_kwargs})
+    threshold = float(probe.unwrapped.core.task.success_threshold)
+    probe.close()
+    results = {
+        "suite": s.name,
+        "description": s.description,
+        "env_id": s.env_id,
+        "episodes": episodes,
+        "success_threshold": threshold,
+        "checkpoint": str(checkpoint) if checkpoint else None,
+        "contenders": {n: summarize(r) for n, r in records.items()},
+    }
+    if out is None:
+        out = Path(checkpoint) / f"eval-{s.name}" if checkpoint else Path("results") / s.name
+    return results, write_results(Path(out), results, records)

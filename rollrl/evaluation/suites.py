@@ -1,0 +1,89 @@
+"""Named, seeded task suites: the same tasks for every contender and every run.
+
+A suite fixes the environment (id and the arguments that define the task), the number of
+episodes and, per episode i, the reset seed and options (initial and goal orientation drawn
+from ``numpy.random.default_rng([suite.seed, i])``, and for PlateRoll the held-out object
+``i mod n_objects`` of the test split).  Two runs of the same suite see the same tasks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rollrl.errors import InvalidInputError
+from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A seeded task suite."""
+
+    name: str
+    """Suite name (``--suite``)."""
+    env_id: str
+    """Gymnasium id."""
+    env_kwargs: dict = field(default_factory=dict)
+    """Arguments that define the task (they override a checkpoint's own env arguments)."""
+    episodes: int = 200
+    """Default number of episodes."""
+    seed: int = 0
+    """Base seed of the episodes' tasks."""
+    description: str = ""
+    """One line for tables and ``--help``."""
+
+    def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
+        """(reset seed, reset options) of episode i."""
+        rng = np.random.default_rng([self.seed, int(i)])
+        q = matrix_to_quat(random_rotations(2, rng))
+        options = {"initial_orientation": q[0], "goal_orientation": q[1]}
+        if n_objects:
+            options["object"] = int(i) % int(n_objects)
+        return int(rng.integers(2**31)), options
+
+
+SUITES: dict[str, Suite] = {
+    s.name: s
+    for s in (
+        Suite(
+            "plateball-test",
+            "rollrl/PlateBall-v0",
+            {"success_threshold": 0.1},
+            200,
+            1001,
+            "sphere r = 30 mm, start and goal uniform on SO(3), success < 0.1 rad",
+        ),
+        Suite(
+            "plateball-tight-test",
+            "rollrl/PlateBall-v0",
+            {"success_threshold": 0.02, "max_steps": 120},
+            200,
+            1002,
+            "sphere, uniform SO(3) goals, success < 0.02 rad, 120 steps",
+        ),
+        Suite(
+            "plateroll-test",
+            "rollrl/PlateRoll-v0",
+            {"split": "test"},
+            200,
+            2001,
+            "held-out convex objects (test split), sensing observations, success < 0.1 rad",
+        ),
+        Suite(
+            "plateroll-train",
+            "rollrl/PlateRoll-v0",
+            {"split": "train"},
+            200,
+            2002,
+            "training objects, sensing observations, success < 0.1 rad",
+        ),
+    )
+}
+
+
+def get_suite(name: str) -> Suite:
+    """The suite called ``name``; an unknown name raises, listing the known ones."""
+    if name not in SUITES:
+        raise InvalidInputError(f"unknown suite {name!r}; known suites: {', '.join(SUITES)}")
+    return SUITES[name]

@@ -1,0 +1,106 @@
+"""Loading a trained agent from a run folder as a policy with SB3's ``predict``.
+
+Only plain data is read: ``config.yaml`` (YAML, safe loader), ``policy.pt`` (a tensor state dict
+loaded with ``torch.load(weights_only=True)``, which refuses pickled code) and
+``normalization.npz`` (``allow_pickle=False``).  SB3's own ``.zip`` checkpoints, which unpickle,
+are used only by ``--resume``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from rollrl.training.config import ConfigError, ExperimentConfig, config_from_dict
+from rollrl.training.runner import RunError, build_model
+
+
+class AgentPolicy:
+    """A trained PPO policy with its observation normalization.
+
+    Attributes:
+        config: the run's resolved config.
+        run: the run folder.
+    """
+
+    name = "agent"
+
+    def __init__(self, model, mean, var, clip, eps, config: ExperimentConfig, run: Path):
+        self.model = model
+        self._mean, self._var, self._clip, self._eps = mean, var, clip, eps
+        self.config = config
+        self.run = run
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Apply the saved running normalization (identity when none was saved)."""
+        if self._mean is None:
+            return obs
+        return np.clip((obs - self._mean) / np.sqrt(self._var + self._eps), -self._clip, self._clip)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Action(s) for an observation [obs_dim] or a batch [B, obs_dim]; SB3's signature."""
+        obs = self.normalize(np.asarray(observation, dtype=np.float32))
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return action, state
+
+
+def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
+    """Load the agent of a finished run folder.
+
+    Args:
+        run_dir: the run folder (``train.py``'s output).
+        best: load the best periodic-evaluation weights instead of the final ones.
+
+    Raises:
+        RunError: a missing, incomplete or corrupt run folder, or weights that do not fit the
+            config's environment (the message says which file and what to do).
+    """
+    run = Path(run_dir)
+    if not run.exists():
+        raise RunError(f"checkpoint {run} does not exist")
+    if run.name.endswith(".partial"):
+        raise RunError(
+            f"{run} is an incomplete run (still training, or interrupted): finish it with "
+            f"`python train.py --resume {run}`"
+        )
+    cfg_path = run / "config.yaml"
+    weights = run / ("best_policy.pt" if best else "policy.pt")
+    for path in (cfg_path, weights):
+        if not path.is_file():
+            raise RunError(f"{run} is not a complete rollrl run folder: {path.name} is missing")
+    try:
+        cfg = config_from_dict(yaml.safe_load(cfg_path.read_text()), source=str(cfg_path))
+    except (ConfigError, yaml.YAMLError) as exc:
+        raise RunError(f"{cfg_path}: unreadable config: {exc}") from exc
+    from rollrl.envs import make_vec_env
+
+    venv = make_vec_env(cfg.env.id, 1, seed=0, **cfg.env.kwargs)
+    model = build_model(cfg, venv, None)
+    try:
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise RunError(f"{weights}: cannot read the weights ({exc}); the file is corrupt") from exc
+    try:
+        model.policy.load_state_dict(state)
+    except (RuntimeError, KeyError) as exc:
+        raise RunError(
+            f"{weights} does not fit {cfg.env.id} with the run's network "
+            f"(observation space {venv.observation_space.shape}): {exc}"
+        ) from exc
+    norm_path = run / ("best_normalization.npz" if best else "normalization.npz")
+    mean = var = None
+    clip, eps = 10.0, 1e-8
+    if norm_path.exists():
+        data = np.load(norm_path, allow_pickle=False)
+        mean, var = data["mean"], data["var"]
+        clip, eps = float(data["clip_obs"]), float(data["epsilon"])
+        if mean.shape != venv.observation_space.shape:
+            raise RunError(
+                f"{norm_path}: statistics for observations of shape {mean.shape}, but "
+                f"{cfg.env.id} observes {venv.observation_space.shape}: checkpoint and env differ"
+            )
+    venv.close()
+    return AgentPolicy(model, mean, var, clip, eps, cfg, run)

@@ -1,0 +1,331 @@
+"""Experiment configs: typed, validated, loaded strictly from YAML with inheritance.
+
+A config file is a YAML mapping with the sections below; ``inherit: other.yaml`` (a path
+relative to the file, or a list of them) deep-merges the named files first, so a variant is a
+few lines.  Loading is strict: an unknown key, a wrong type or an impossible value stops with a
+:class:`ConfigError` that names the key and the file.  Environment keyword arguments are
+checked against the environment's constructor signature.
+
+Sections (every field documented on its dataclass):
+
+- ``env``: :class:`EnvConfig` (gymnasium id, keyword arguments incl. reward weights)
+- ``policy``: :class:`PolicyConfig` (network)
+- ``ppo``: :class:`PPOConfig` (stable-baselines3 PPO hyperparameters)
+- ``train``: :class:`TrainConfig` (steps, envs, seed, evaluation and checkpoint periods)
+- ``eval``: :class:`EvalConfig` (the suite and contenders of ``eval.py``)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rollrl.errors import RollrlError
+
+
+class ConfigError(RollrlError, ValueError):
+    """A config file is invalid; the message names the key and the file."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The environment."""
+
+    id: str = "rollrl/PlateBall-v0"
+    """Gymnasium id of a registered rollrl environment."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the environment (checked against its constructor)."""
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """The actor-critic network."""
+
+    net_arch: list[int] = field(default_factory=lambda: [128, 128])
+    """Hidden layer sizes, shared by the policy and the value networks."""
+    activation: str = "tanh"
+    """Activation: tanh or relu."""
+
+    def __post_init__(self):
+        _check(
+            self.activation in ("tanh", "relu"),
+            "policy.activation",
+            "tanh or relu",
+            self.activation,
+        )
+        _check(
+            all(int(n) > 0 for n in self.net_arch),
+            "policy.net_arch",
+            "positive sizes",
+            self.net_arch,
+        )
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """stable-baselines3 PPO hyperparameters (their meaning is SB3's)."""
+
+    learning_rate: float = 3e-4
+    """Adam step size."""
+    n_steps: int = 64
+    """Rollout steps per env per update."""
+    batch_size: int = 2048
+    """Minibatch size."""
+    n_epochs: int = 10
+    """Epochs per update."""
+    gamma: float = 0.98
+    """Discount."""
+    gae_lambda: float = 0.95
+    """GAE λ."""
+    clip_range: float = 0.2
+    """PPO clip range."""
+    ent_coef: float = 0.0
+    """Entropy bonus weight."""
+    vf_coef: float = 0.5
+    """Value loss weight."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+
+    def __post_init__(self):
+        _check(self.learning_rate > 0, "ppo.learning_rate", "> 0", self.learning_rate)
+        _check(self.n_steps >= 1, "ppo.n_steps", "≥ 1", self.n_steps)
+        _check(self.batch_size >= 2, "ppo.batch_size", "≥ 2", self.batch_size)
+        _check(self.n_epochs >= 1, "ppo.n_epochs", "≥ 1", self.n_epochs)
+        _check(0 < self.gamma <= 1, "ppo.gamma", "in (0, 1]", self.gamma)
+        _check(0 <= self.gae_lambda <= 1, "ppo.gae_lambda", "in [0, 1]", self.gae_lambda)
+        _check(self.clip_range > 0, "ppo.clip_range", "> 0", self.clip_range)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The training run."""
+
+    total_timesteps: int = 3_000_000
+    """Environment steps in all (summed over envs)."""
+    n_envs: int = 128
+    """Parallel sub-environments of the batched vector env."""
+    seed: int = 0
+    """Seed of the envs, the network initialization and PPO's sampling."""
+    eval_every: int = 200_000
+    """Evaluate on held-out goals every this many steps (0: never)."""
+    eval_episodes: int = 200
+    """Episodes per periodic evaluation."""
+    checkpoint_every: int = 500_000
+    """Save a checkpoint every this many steps (0: only at the end)."""
+    normalize_observations: bool = True
+    """Running mean/std normalization of observations (VecNormalize); saved with the model."""
+    torch_threads: int = 1
+    """torch.set_num_threads during training (1 keeps CPU learning curves reproducible)."""
+
+    def __post_init__(self):
+        _check(self.total_timesteps >= 1, "train.total_timesteps", "≥ 1", self.total_timesteps)
+        _check(self.n_envs >= 1, "train.n_envs", "≥ 1", self.n_envs)
+        _check(self.eval_every >= 0, "train.eval_every", "≥ 0", self.eval_every)
+        _check(self.eval_episodes >= 1, "train.eval_episodes", "≥ 1", self.eval_episodes)
+        _check(self.checkpoint_every >= 0, "train.checkpoint_every", "≥ 0", self.checkpoint_every)
+        _check(self.torch_threads >= 1, "train.torch_threads", "≥ 1", self.torch_threads)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Defaults of ``eval.py`` for checkpoints of this config."""
+
+    suite: str = "plateball-test"
+    """Task suite (see rollrl.evaluation.suites)."""
+    episodes: int = 200
+    """Episodes of the suite."""
+    compare: list[str] = field(default_factory=lambda: ["continuation", "random"])
+    """Contenders run beside the agent."""
+
+    def __post_init__(self):
+        _check(self.episodes >= 1, "eval.episodes", "≥ 1", self.episodes)
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A whole experiment: what ``train.py --config FILE`` runs."""
+
+    name: str = "experiment"
+    """Short name, used for the run folder."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The environment."""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    """The network."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO hyperparameters."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """The run."""
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    """Evaluation defaults."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain dict (YAML-serializable) of the resolved config."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **sections) -> ExperimentConfig:
+        """A copy with whole sections replaced (e.g. ``train=...``)."""
+        return dataclasses.replace(self, **sections)
+
+
+class _Invalid(Exception):
+    pass
+
+
+def _check(ok: bool, key: str, expected: str, value) -> None:
+    if not ok:
+        raise _Invalid(f"{key} must be {expected}, got {value!r}")
+
+
+# -- strict loading -------------------------------------------------------------------------
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "kwargs":
+            out[k] = _deep_merge(out[k], v)
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = {**out[k], **v}
+        else:
+            out[k] = v
+    return out
+
+
+def _read(path: Path, seen: tuple[Path, ...]) -> dict:
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(f"{path}: inheritance cycle through {' -> '.join(map(str, seen))}")
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config must be a mapping, got {type(data).__name__}")
+    parents = data.pop("inherit", [])
+    parents = [parents] if isinstance(parents, str) else parents
+    merged: dict = {}
+    for parent in parents:
+        if not (path.parent / parent).is_file():
+            raise ConfigError(
+                f"{path}: inherit: {parent} does not exist (relative to {path.parent})"
+            )
+        merged = _deep_merge(merged, _read(path.parent / parent, (*seen, path)))
+    return _deep_merge(merged, data)
+
+
+def _coerce(tp, value, key: str):
+    """Check value against a type hint (int/float/bool/str/list[int]/dict), light coercion."""
+    origin = typing.get_origin(tp)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _Invalid(f"{key} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise _Invalid(f"{key} must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, str):  # PyYAML reads 1e-3 (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise _Invalid(f"{key} must be a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise _Invalid(f"{key} must be a string, got {value!r}")
+        return value
+    if origin is list:
+        if not isinstance(value, list):
+            raise _Invalid(f"{key} must be a list, got {value!r}")
+        (inner,) = typing.get_args(tp)
+        return [_coerce(inner, v, f"{key}[{i}]") for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise _Invalid(f"{key} must be a mapping, got {value!r}")
+        return dict(value)
+    if isinstance(tp, types.UnionType):
+        return value
+    raise _Invalid(f"{key}: unsupported type {tp}")
+
+
+def _build(cls, data, prefix: str):
+    if not isinstance(data, dict):
+        raise _Invalid(f"{prefix or 'config'} must be a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise _Invalid(f"unknown key {prefix}{unknown[0]!s} (known: {', '.join(sorted(names))})")
+    kwargs = {}
+    for name, value in data.items():
+        tp = hints[name]
+        key = f"{prefix}{name}"
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = _build(tp, value, f"{key}.")
+        else:
+            kwargs[name] = _coerce(tp, value, key)
+    return cls(**kwargs)
+
+
+def _check_env_kwargs(env: EnvConfig) -> None:
+    import gymnasium as gym
+
+    import rollrl  # noqa: F401  (registers the envs)
+
+    try:
+        spec = gym.spec(env.id)
+    except gym.error.Error as exc:
+        known = sorted(k for k in gym.registry if k.startswith("rollrl/"))
+        raise _Invalid(f"env.id {env.id!r} is not registered (rollrl envs: {known})") from exc
+    entry = spec.entry_point
+    cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+    # rollrl's envs take their arguments through ``build_core`` (shared by the vector env).
+    target = getattr(cls, "build_core", cls)
+    params = {k: v for k, v in inspect.signature(target).parameters.items() if k != "num_envs"}
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return
+    unknown = sorted(set(env.kwargs) - set(params))
+    if unknown:
+        raise _Invalid(
+            f"unknown key env.kwargs.{unknown[0]} for {env.id} "
+            f"(its arguments: {', '.join(k for k in params if k != 'self')})"
+        )
+
+
+def load_config(path: str | Path, *, check_env: bool = True) -> ExperimentConfig:
+    """Load, merge (``inherit``) and validate a YAML experiment config.
+
+    Raises:
+        ConfigError: naming the offending key and the file.
+    """
+    path = Path(path)
+    data = _read(path, ())
+    try:
+        cfg = _build(ExperimentConfig, data, "")
+        if check_env:
+            _check_env_kwargs(cfg.env)
+    except _Invalid as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    except TypeError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return cfg
+
+
+def config_from_dict(data: dict, *, source: str = "<dict>") -> ExperimentConfig:
+    """Validate a config given as a dict (e.g. a run folder's resolved config)."""
+    try:
+        return _build(ExperimentConfig, data, "")
+    except _Invalid as exc:
+        raise ConfigError(f"{source}: {exc}") from None

@@ -1,0 +1,202 @@
+"""Configs, training runs (reproducible, resumable), checkpoints and the head-to-head evaluation."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rollrl.errors import InvalidInputError
+from rollrl.training import ConfigError, RunError, load_agent, load_config, train
+
+TINY = """
+inherit: {base}
+name: tiny
+policy: {{net_arch: [16, 16]}}
+ppo: {{n_steps: 16, batch_size: 128, n_epochs: 2}}
+train: {{total_timesteps: 2048, n_envs: 16, eval_every: 1024, eval_episodes: 8,
+        checkpoint_every: 1024}}
+eval: {{episodes: 3, compare: [random]}}
+"""
+
+
+@pytest.fixture
+def tiny_config(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.format(base="/work/main/configs/plateball.yaml"))
+    return load_config(path)
+
+
+def _write(tmp_path, text, name="c.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_every_shipped_config_loads():
+    import pathlib
+
+    for path in sorted(pathlib.Path("configs").glob("*.yaml")):
+        cfg = load_config(path)
+        assert cfg.env.id.startswith("rollrl/")
+
+
+def test_config_errors_name_the_key_and_the_file(tmp_path):
+    cases = {
+        "train:\n  totl_timesteps: 5\n": "unknown key train.totl_timesteps",
+        "ppo:\n  gamma: 1.5\n": "ppo.gamma must be in (0, 1]",
+        "train:\n  n_envs: many\n": "train.n_envs must be an integer",
+        "env:\n  id: rollrl/Nope-v0\n": "is not registered",
+        "env:\n  id: rollrl/PlateBall-v0\n  kwargs: {radios: 0.03}\n": "env.kwargs.radios",
+        "inherit: missing.yaml\n": "does not exist",
+    }
+    for text, message in cases.items():
+        path = _write(tmp_path, text)
+        with pytest.raises(ConfigError) as exc:
+            load_config(path)
+        assert message in str(exc.value) and str(path.name) in str(exc.value)
+
+
+def test_inheritance_overrides_only_what_it_names(tmp_path):
+    _write(tmp_path, "name: a\nppo:\n  learning_rate: 1e-3\n  n_epochs: 3\n", "a.yaml")
+    cfg = load_config(_write(tmp_path, "inherit: a.yaml\nppo:\n  n_epochs: 7\n"), check_env=False)
+    assert cfg.ppo.learning_rate == 1e-3 and cfg.ppo.n_epochs == 7 and cfg.name == "a"
+
+
+def test_same_seed_same_learning_curve_and_run_folder_contents(tiny_config, tmp_path):
+    a = train(tiny_config, tmp_path / "a", progress=False)
+    b = train(tiny_config, tmp_path / "b", progress=False)
+    assert a.name == "tiny-seed0" and not a.with_name("tiny-seed0.partial").exists()
+    for name in (
+        "config.yaml",
+        "command.txt",
+        "metadata.json",
+        "policy.pt",
+        "metrics.csv",
+        "normalization.npz",
+        "best_policy.pt",
+    ):
+        assert (a / name).exists(), name
+    assert (a / "tb").is_dir() and list((a / "checkpoints").glob("step_*.zip"))
+    meta = json.loads((a / "metadata.json").read_text())
+    assert meta["status"] == "complete" and meta["seed"] == 0 and "torch" in meta["versions"]
+    assert (a / "metrics.csv").read_text() == (b / "metrics.csv").read_text()
+    wa = torch.load(a / "policy.pt", weights_only=True)
+    wb = torch.load(b / "policy.pt", weights_only=True)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    c = train(
+        tiny_config.replace(train=dataclasses.replace(tiny_config.train, seed=1)),
+        tmp_path / "a",
+        progress=False,
+    )
+    assert (c / "metrics.csv").read_text() != (a / "metrics.csv").read_text()
+
+
+def test_resume_continues_an_interrupted_run(tiny_config, tmp_path):
+    short = tiny_config.replace(train=dataclasses.replace(tiny_config.train, total_timesteps=1024))
+    run = train(short, tmp_path, progress=False)
+    # Pretend it was interrupted, with a longer target in its config.
+    import yaml
+
+    data = yaml.safe_load((run / "config.yaml").read_text())
+    data["train"]["total_timesteps"] = 2048
+    (run / "config.yaml").write_text(yaml.safe_dump(data))
+    partial = run.with_name(run.name + ".partial")
+    run.rename(partial)
+    done = train(None, resume=partial, progress=False)
+    assert done == run and done.exists() and not partial.exists()
+    meta = json.loads((done / "metadata.json").read_text())
+    assert meta["timesteps"] >= 2048 and meta["resumed_from"].endswith(".zip")
+    with pytest.raises(RunError, match=r"no config\.yaml"):
+        train(None, resume=tmp_path / "nothing", progress=False)
+
+
+def test_checkpoint_errors_are_clear(tiny_config, tmp_path):
+    with pytest.raises(RunError, match="does not exist"):
+        load_agent(tmp_path / "missing")
+    (tmp_path / "x.partial").mkdir()
+    with pytest.raises(RunError, match="incomplete run"):
+        load_agent(tmp_path / "x.partial")
+    run = train(tiny_config, tmp_path / "r", progress=False)
+    agent = load_agent(run)
+    action, _ = agent.predict(np.zeros(agent.model.observation_space.shape, np.float32))
+    assert action.shape == (2,)
+    (run / "policy.pt").write_bytes(b"not a torch file")
+    with pytest.raises(RunError, match="corrupt"):
+        load_agent(run)
+    (run / "policy.pt").unlink()
+    with pytest.raises(RunError, match=r"policy\.pt is missing"):
+        load_agent(run)
+
+
+def test_head_to_head_writes_the_results(tiny_config, tmp_path):
+    from rollrl.evaluation import evaluate
+
+    run = train(tiny_config, tmp_path / "r", progress=False)
+    _, out = evaluate(
+        checkpoint=run,
+        episodes=3,
+        compare=["continuation", "random"],
+        out=tmp_path / "ev",
+        rerun=tmp_path / "ev.rrd",
+        progress=False,
+    )
+    for name in ("results.json", "results.md", "results.png", "episodes.json"):
+        assert (out / name).exists()
+    data = json.loads((out / "results.json").read_text())
+    assert set(data["contenders"]) == {"agent", "continuation", "random"}
+    for r in data["contenders"].values():
+        for key in (
+            "success_rate",
+            "final_error_median",
+            "plate_travel_median",
+            "decision_time_ms_median",
+            "episodes",
+        ):
+            assert key in r
+        assert r["episodes"] == 3
+    # The planner solves the sphere; random does not.
+    assert data["contenders"]["continuation"]["success_rate"] == 1.0
+    assert data["contenders"]["random"]["success_rate"] < 1.0
+    from rollrl.viz import read_recording_entities
+
+    assert any("continuation" in e for e in read_recording_entities(tmp_path / "ev.rrd"))
+    # Same suite, same tasks: a second run gives the same table for deterministic contenders.
+    again, _ = evaluate(
+        checkpoint=run, episodes=3, compare=["continuation"], out=tmp_path / "ev2", progress=False
+    )
+    assert (
+        again["contenders"]["agent"]["final_error_median"]
+        == data["contenders"]["agent"]["final_error_median"]
+    )
+    with pytest.raises(InvalidInputError, match="unknown suite"):
+        evaluate(compare=["random"], suite="nope", progress=False)
+    with pytest.raises(InvalidInputError, match=r"trained on rollrl/PlateBall-v0"):
+        evaluate(checkpoint=run, suite="plateroll-test", progress=False)
+    with pytest.raises(InvalidInputError, match="unknown contender"):
+        evaluate(compare=["oracle"], progress=False)
+
+
+def test_cli_entry_points(tmp_path, capsys):
+    import eval as eval_cli
+    import train as train_cli
+
+    assert train_cli.main(["--config", str(_write(tmp_path, "ppo:\n  gamma: 7\n"))]) == 2
+    assert "ppo.gamma" in capsys.readouterr().err
+    assert (
+        eval_cli.main(
+            [
+                "--compare",
+                "random",
+                "--episodes",
+                "2",
+                "--out",
+                str(tmp_path / "o"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert "| random |" in capsys.readouterr().out
+    assert eval_cli.main(["--checkpoint", str(tmp_path / "none")]) == 2
