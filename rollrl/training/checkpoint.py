@@ -8,6 +8,7 @@ are used only by ``--resume``.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,9 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
     from rollrl.envs import make_vec_env
 
     venv = make_vec_env(cfg.env.id, 1, seed=0, **cfg.env.kwargs)
-    model = build_model(cfg, venv, None)
+    with warnings.catch_warnings():  # an inference-only model: its rollout sizes do not matter
+        warnings.simplefilter("ignore", UserWarning)
+        model = build_model(cfg, venv, None)
     try:
         state = torch.load(weights, map_location="cpu", weights_only=True)
     except Exception as exc:
