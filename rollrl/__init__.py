@@ -1,3 +1,23 @@
 """rollrl: learning-based rolling manipulation between two plates."""
 
 __version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    """Register rollrl's gymnasium envs by string entry points (nothing is imported yet)."""
+    import gymnasium
+
+    envs = {
+        "rollrl/PlateBall-v0": ("plate_ball:PlateBallEnv", "rollrl.envs.vector:plate_ball_vector"),
+        "rollrl/PlateRoll-v0": ("plate_roll:PlateRollEnv", "rollrl.envs.vector:plate_roll_vector"),
+        # MuJoCo simulates one gripper per model: no batched vector form.
+        "rollrl/PlateRollMuJoCo-v0": ("plate_roll:PlateRollMuJoCoEnv", None),
+    }
+    for env_id, (entry, vector) in envs.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id, entry_point=f"rollrl.envs.{entry}", vector_entry_point=vector
+            )
+
+
+_register_envs()

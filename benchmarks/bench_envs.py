@@ -1,0 +1,147 @@
+"""Env throughput: single envs, a Python loop over single envs, and the batched vector env.
+
+Run:  .venv/bin/python benchmarks/bench_envs.py [--seconds 2] [--json FILE] [--quick]
+
+Rows (env-steps per second, random actions in [−1, 1]², auto-reset included):
+
+- ``single``: one env made by ``gymnasium.make`` (with gymnasium's checker wrappers).
+- ``loop×64``: a Python loop over 64 single envs, each stepped and reset on its own (what
+  SB3's ``DummyVecEnv`` does).
+- ``batched×64``, ``batched×1024``: :func:`rollrl.envs.make_vec_env` (SB3 ``VecEnv``), one
+  array operation per step for all sub-envs.
+- ``ratio``: batched×1024 over loop×64.
+- ``PlateRollMuJoCo``: the same task in MuJoCo physics (``rollrl/PlateRollMuJoCo-v0``, sensing,
+  ellipsoids: native geoms), single env only (MuJoCo simulates one gripper per model; its
+  "loop" row is a loop over 8 envs).
+
+PlateRoll runs with its default sensing observations (F/T contact location, pose integration,
+streaming SH reconstruction refitted every 10 steps, coverage) on the ``mixed`` object set, and
+with ``privileged=True`` (kinematics of the true shapes only).  Aims (issue 5): PlateBall
+batched ≥ 200,000 env-steps/s at 1,024 sub-envs and ≥ 20× the loop; PlateRoll with streaming
+reconstruction ≥ 20,000 env-steps/s batched.  One thread: BLAS is pinned before numpy loads.
+Timings on a shared machine are noisy: each figure is the best of ``--repeats`` windows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import rollrl  # noqa: E402, F401  (registers the envs)
+from rollrl.envs import make_vec_env  # noqa: E402
+
+
+def _rate(step_fn, seconds: float, per_call: int, repeats: int) -> float:
+    """Best env-steps/s over ``repeats`` windows of ``seconds`` each."""
+    step_fn()  # warm-up (first support solves, caches)
+    best = 0.0
+    for _ in range(repeats):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            step_fn()
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= seconds:
+                break
+        best = max(best, n * per_call / dt)
+    return best
+
+
+def bench_single(env_id: str, kwargs: dict, seconds: float, repeats: int) -> float:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def step():
+        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        if term or trunc:
+            env.reset()
+
+    return _rate(step, seconds, 1, repeats)
+
+
+def bench_loop(env_id: str, kwargs: dict, n: int, seconds: float, repeats: int) -> float:
+    envs = [gym.make(env_id, **kwargs) for _ in range(n)]
+    for i, e in enumerate(envs):
+        e.reset(seed=i)
+    rng = np.random.default_rng(0)
+
+    def step():
+        a = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        for i, e in enumerate(envs):
+            _, _, term, trunc, _ = e.step(a[i])
+            if term or trunc:
+                e.reset()
+
+    return _rate(step, seconds, n, repeats)
+
+
+def bench_batched(env_id: str, kwargs: dict, n: int, seconds: float, repeats: int) -> float:
+    venv = make_vec_env(env_id, n, seed=0, **kwargs)
+    venv.reset()
+    rng = np.random.default_rng(0)
+
+    def step():
+        venv.step(rng.uniform(-1, 1, (n, 2)).astype(np.float32))
+
+    return _rate(step, seconds, n, repeats)
+
+
+CASES = {
+    "PlateBall": ("rollrl/PlateBall-v0", {}),
+    "PlateRoll (sensing)": ("rollrl/PlateRoll-v0", {}),
+    "PlateRoll (privileged)": ("rollrl/PlateRoll-v0", {"privileged": True}),
+    "PlateRollMuJoCo": ("rollrl/PlateRollMuJoCo-v0", {"object_set": "ellipsoids"}),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="length of a timing window")
+    parser.add_argument("--repeats", type=int, default=3, help="windows per figure (best kept)")
+    parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--quick", action="store_true", help="short windows (smoke test)")
+    args = parser.parse_args()
+    seconds, repeats = (0.3, 1) if args.quick else (args.seconds, args.repeats)
+    results = {}
+    header = f"{'env':<24}{'single':>10}{'loop×64':>10}{'batched×64':>12}{'batched×1024':>14}" \
+             f"{'ratio':>8}"
+    print(header)
+    print("-" * len(header))
+    for name, (env_id, kw) in CASES.items():
+        if "MuJoCo" in env_id:
+            row = {
+                "single": bench_single(env_id, kw, seconds, repeats),
+                "loop8": bench_loop(env_id, kw, 8, seconds, repeats),
+            }
+            results[name] = row
+            print(f"{name:<24}{row['single']:>10,.0f}{row['loop8']:>10,.0f}{'–':>12}{'–':>14}"
+                  f"{'–':>8}", flush=True)
+            continue
+        row = {
+            "single": bench_single(env_id, kw, seconds, repeats),
+            "loop64": bench_loop(env_id, kw, 64, seconds, repeats),
+            "batched64": bench_batched(env_id, kw, 64, seconds, repeats),
+            "batched1024": bench_batched(env_id, kw, 1024, seconds, repeats),
+        }
+        row["ratio"] = row["batched1024"] / row["loop64"]
+        results[name] = row
+        print(f"{name:<24}{row['single']:>10,.0f}{row['loop64']:>10,.0f}"
+              f"{row['batched64']:>12,.0f}{row['batched1024']:>14,.0f}{row['ratio']:>7.0f}×",
+              flush=True)
+    print("env-steps/s, one thread; best of", repeats, "windows of", seconds, "s")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""Gymnasium envs of rolling manipulation: analytic (batched) physics, object sets, planners.
+
+| id | env | task | physics |
+|---|---|---|---|
+| ``rollrl/PlateBall-v0`` | :class:`PlateBallEnv` | reorient a sphere | plate–ball |
+| ``rollrl/PlateRoll-v0`` | :class:`PlateRollEnv` | an unknown convex body | plates model |
+| ``rollrl/PlateRollMuJoCo-v0`` | :class:`PlateRollMuJoCoEnv` | the same | MuJoCo |
+
+``import rollrl`` registers them with gymnasium (string entry points: nothing here is imported
+until an env is made).  :func:`make_vec_env` gives the batched SB3 ``VecEnv`` and
+:func:`make_vector_env` (or ``gymnasium.make_vec``) the gymnasium vector form.  The task is
+written once (:mod:`rollrl.envs.core`) over the :class:`GripperPhysics` interface
+(:mod:`rollrl.envs.physics`); :func:`planner_policy` and the ``planner=`` argument run the
+continuation planner through the same loop as agents (:mod:`rollrl.envs.planner`).
+"""
+
+from rollrl.envs.core import RESET_OPTIONS, RollingCore, SensingConfig
+from rollrl.envs.objects import FAMILIES, ObjectSet, RollingObject, ShapeBatch, object_set
+from rollrl.envs.physics import AnalyticPhysics, GripperPhysics, MuJoCoPhysics
+from rollrl.envs.planner import EnvPlannerPolicy, PlannerConfig, planner_policy
+from rollrl.envs.plate_ball import PlateBallEnv
+from rollrl.envs.plate_roll import PlateRollEnv, PlateRollMuJoCoEnv
+from rollrl.envs.task import ObservationLayout, RewardWeights, TaskConfig
+
+_VECTOR = ("InfoView", "RollingVecEnv", "RollingVectorEnv", "make_vec_env", "make_vector_env")
+
+
+def __getattr__(name: str):
+    # The vector envs import stable-baselines3 (and torch): only when asked for.
+    if name in _VECTOR:
+        from rollrl.envs import vector
+
+        return getattr(vector, name)
+    raise AttributeError(f"module 'rollrl.envs' has no attribute {name!r}")
+
+
+ENV_IDS = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0")
+"""The registered env ids."""
+
+__all__ = [
+    "ENV_IDS",
+    "FAMILIES",
+    "RESET_OPTIONS",
+    "AnalyticPhysics",
+    "EnvPlannerPolicy",
+    "GripperPhysics",
+    "InfoView",
+    "MuJoCoPhysics",
+    "ObjectSet",
+    "ObservationLayout",
+    "PlannerConfig",
+    "PlateBallEnv",
+    "PlateRollEnv",
+    "PlateRollMuJoCoEnv",
+    "RewardWeights",
+    "RollingCore",
+    "RollingObject",
+    "RollingVecEnv",
+    "RollingVectorEnv",
+    "SensingConfig",
+    "ShapeBatch",
+    "TaskConfig",
+    "make_vec_env",
+    "make_vector_env",
+    "object_set",
+    "planner_policy",
+]

@@ -1,0 +1,128 @@
+"""The gymnasium face of a :class:`~rollrl.envs.core.RollingCore` with one sub-env.
+
+Notation: as :mod:`rollrl.envs.core`.  Every rolling env (PlateBall, PlateRoll) is a
+:class:`RollingEnv` whose constructor builds its core through ``build_core``; the vector envs
+(:mod:`rollrl.envs.vector`) call the same ``build_core`` with n sub-envs, so a keyword
+argument means the same thing in both and is validated once.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rollrl.envs import _streams
+from rollrl.envs.core import RollingCore
+from rollrl.errors import InvalidInputError
+
+__all__ = ["RollingEnv"]
+
+
+def info_row(info: dict[str, np.ndarray], i: int) -> dict[str, Any]:
+    """Row i of batched info arrays as a dict of Python scalars and fresh arrays."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        out[k] = v[i].item() if v.ndim == 1 else v[i].copy()
+    return out
+
+
+class RollingEnv(gym.Env):
+    """A rolling env with one sub-env (subclasses document the task; see the module doc).
+
+    Args:
+        core: the batched core, with ``core.num_envs == 1``.
+        render_mode: must be None (rendering is done by ``rollrl.viz`` from ``info``).
+    """
+
+    metadata = {"render_modes": []}  # noqa: RUF012 - gymnasium's class attribute convention
+
+    def __init__(self, core: RollingCore, render_mode: str | None = None):
+        if render_mode is not None:
+            raise InvalidInputError(
+                f"render_mode: the rolling envs have no render modes, got {render_mode!r} "
+                "(record rollouts with rollrl.viz instead)"
+            )
+        if core.num_envs != 1:
+            raise InvalidInputError(f"RollingEnv needs a core with one sub-env, got "
+                                    f"{core.num_envs}")
+        self.core = core
+        self.render_mode = None
+        L = core.layout
+        self.observation_space = gym.spaces.Box(L.low, L.high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._seeded = False
+        self.episode_id = 0
+
+    # -- gymnasium API ----------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode; ``options`` as documented in the class (unknown keys raise).
+
+        Args:
+            seed: seeds this env's episode stream (the next episodes follow from it).
+            options: reset options (``initial_orientation``, ``goal_orientation`` as
+                quaternions (w, x, y, z), ``initial_position``, ``goal_position`` (m),
+                ``object``).
+
+        Returns:
+            (observation, info).
+        """
+        super().reset(seed=seed)
+        if seed is not None:
+            self.core.seed([0], [seed])
+            self._seeded = True
+        elif not self._seeded:
+            self.core.key[0] = _streams.seed_key(self.np_random.integers(0, 2**62))
+            self.core.episode[0] = 0
+            self._seeded = True
+        if options is not None and not isinstance(options, dict):
+            raise InvalidInputError(f"reset options must be a dict, got {type(options).__name__}")
+        self.core.reset(np.array([0]), [options])
+        self.episode_id += 1
+        return self.core.observe()[0], info_row(self.core.info(), 0)
+
+    def step(self, action):
+        """Apply an action: upper-plate velocity / max_speed, shape (2,) (see the class doc).
+
+        Raises:
+            InvalidInputError: a wrong shape or a NaN/inf entry (out-of-range values are
+                clipped to [−1, 1]).
+        """
+        a = np.asarray(action) if not isinstance(action, np.ndarray) else action
+        if a.shape != (2,):
+            raise InvalidInputError(
+                f"action must have shape (2,) (upper-plate velocity (v_x, v_y) / max_speed), "
+                f"got {a.shape}"
+            )
+        reward, terminated, truncated, info = self.core.step(a[None])
+        return (
+            self.core.observe()[0],
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            info_row(info, 0),
+        )
+
+    # -- for planners and evaluation --------------------------------------------------------------
+    @property
+    def task(self):
+        """The task settings (:class:`~rollrl.envs.task.TaskConfig`)."""
+        return self.core.task
+
+    @property
+    def observation_fields(self) -> dict[str, slice]:
+        """Slices of the named observation fields."""
+        return dict(self.core.layout.slices)
+
+    def estimated_state(self) -> np.ndarray:
+        """x̂ [17] in the Plates layout: what the gripper knows (the truth when privileged)."""
+        return self.core.estimated_state()[0]
+
+    def planner_goal(self):
+        """The goal for a planner in the frame of :meth:`estimated_state`."""
+        return self.core.planner_goal(0)
+
+    def planner_model(self):
+        """The kinematic model a planner should use (true, reconstructed or a sphere)."""
+        return self.core.planner_model(0)

@@ -1,0 +1,654 @@
+"""The batched rolling env: one task definition over a physics backend, B sub-envs as arrays.
+
+Notation: as :mod:`rollrl.envs.task` (R, R₀, R_g, ΔR_g = R_g R₀ᵀ, R̂, E = ΔR_g R̂ᵀ, e, θ, p, δ,
+a, v, ℓ) and :mod:`rollrl.envs.physics` (c_top, c_bot, d, p_top, wrench (F, M)).  B is the
+number of sub-envs; every array here is batched over B on its first axis.
+
+:class:`RollingCore` holds everything an episode needs (reset distribution, observation,
+reward, termination, sensing estimate, in-env planner) and steps all B sub-envs with array
+operations; the single gymnasium envs are ``RollingCore(num_envs=1)`` and the vector envs
+``RollingCore(num_envs=n)`` with auto-reset, so the three cannot drift apart.
+
+Randomness: sub-env b draws its episode k from the counter-based stream (key_b, k)
+(:mod:`rollrl.envs._streams`), so sub-env b of a vector env seeded s reproduces a single env
+reset with seed s + b, and a batched reset of any subset needs no loop.
+
+Sensing (PlateRoll without ``privileged``): the physics' wrench goes through the six-axis F/T
+sensor model (:class:`~rollrl.sensing.ForceTorqueSensor`, optional noise), which locates both
+contacts; :class:`~rollrl.sensing.PoseIntegrator` integrates R̂ (body frame = the world axes at
+the episode start, origin the midpoint of the first contacts) from them and the commanded
+plate motion; the body-frame samples feed the streaming reconstruction
+(:class:`~rollrl.reconstruction.streaming.SHStatistics`) and the coverage
+(:class:`~rollrl.sensing.DirectionCoverage`).  Nothing of the true state reaches the
+observation then; the reward, success and ``info`` use the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollrl.envs import _streams
+from rollrl.envs.objects import RollingObject
+from rollrl.envs.physics import GripperPhysics
+from rollrl.envs.planner import InEnvPlanner, PlannerConfig
+from rollrl.envs.task import ObservationField, ObservationLayout, TaskConfig
+from rollrl.errors import InvalidInputError, RollrlError
+from rollrl.geometry.so3 import exp_so3, matrix_to_quat, quat_to_matrix, quat_to_rotvec
+from rollrl.planning import OrientationContactGoal, OrientationGoal
+
+__all__ = ["RESET_OPTIONS", "RollingCore", "SensingConfig"]
+
+RESET_OPTIONS = ("initial_orientation", "goal_orientation", "initial_position", "goal_position",
+                 "object")
+"""Keys ``reset(options=...)`` accepts (``goal_position`` needs a position goal, ``object`` an
+object set)."""
+
+_CLIP = 10.0
+"""Bound of the length-normalized observation fields (values are clipped into ±_CLIP)."""
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """Settings of the sensing observations (PlateRoll without ``privileged``)."""
+
+    shape_degree: int = 4
+    """Degree N of the reconstructed (and observed) ρ: (N + 1)² coefficients."""
+    shape_lambda: float = 1e-7
+    """Regularization λ of the streaming fit (DESIGN §3.7; m = 2 penalty)."""
+    shape_every: int = 10
+    """Refit the shape every this many steps of an episode (the observation holds the last fit
+    in between): a refit rebuilds XᵀX and solves a p × p system per sub-env (~50 µs each)."""
+    coverage_subdivisions: int = 2
+    """Icosphere level of the coverage directions (2: 162 directions)."""
+    coverage_radius: float = float(np.deg2rad(15.0))
+    """Angular radius (rad) within which a sample covers a direction."""
+
+    def __post_init__(self):
+        if not 1 <= int(self.shape_degree) <= 10:
+            raise InvalidInputError(f"shape_degree must be in [1, 10], got {self.shape_degree}")
+        if not self.shape_lambda >= 0:
+            raise InvalidInputError(f"shape_lambda must be ≥ 0, got {self.shape_lambda}")
+        if int(self.shape_every) < 1:
+            raise InvalidInputError(f"shape_every must be ≥ 1, got {self.shape_every}")
+
+
+class _RowNormals:
+    """A stand-in for the sensor's ``Generator``: standard normals per sub-env stream.
+
+    Row b of a draw of shape [B, ...] comes from (key_b, counter_b, call), so the sensor noise of
+    a sub-env does not depend on the other sub-envs; ``begin`` starts a step's draws.
+    """
+
+    def __init__(self, num_envs: int):
+        self.key = np.zeros(num_envs, dtype=np.uint64)
+        self.counter = np.zeros(num_envs, dtype=np.uint64)
+        self.call = 0
+
+    def begin(self, key: np.ndarray, counter: np.ndarray) -> None:
+        self.key, self.counter, self.call = key, counter, 0
+
+    def standard_normal(self, shape) -> np.ndarray:
+        shape = tuple(np.atleast_1d(shape))
+        n = int(np.prod(shape[1:])) if len(shape) > 1 else 1
+        self.call += 1
+        z = _streams.normal(self.key, self.counter, _streams.NOISE_STREAM + 16 * self.call, n)
+        return z.reshape(shape)
+
+
+class _Sensing:
+    """Sensor, pose integration, streaming reconstruction and coverage of B sub-envs."""
+
+    def __init__(self, num_envs: int, config: SensingConfig, noise, grasp_force: float):
+        from rollrl.reconstruction.streaming import SHStatistics
+        from rollrl.sensing import DirectionCoverage, ForceTorqueSensor, PoseIntegrator
+
+        B = num_envs
+        self.config = config
+        self.sensor = ForceTorqueSensor(noise, seed=0)
+        self.noise = _RowNormals(B)
+        self.sensor.rng = self.noise
+        self.pose = PoseIntegrator(B)
+        self.stats = SHStatistics(B, config.shape_degree)
+        self.coverage = DirectionCoverage(B, config.coverage_subdivisions, config.coverage_radius)
+        self.p = self.stats.p
+        self.upper = np.zeros((B, 3))  # last valid located contacts
+        self.lower = np.zeros((B, 3))
+        self.coefficients = np.zeros((B, self.p))
+
+    def _measure(self, physics: GripperPhysics, key, counter, rows=None):
+        """Read the F/T sensor of rows (all if None) and locate their contacts."""
+        F, M = physics.wrench()
+        s = physics.plate_position()
+        if rows is not None:
+            F, M, s = F[rows], M[rows], s[rows]
+        FF = np.sum(F * F, axis=1, keepdims=True)
+        axis_point = s + np.cross(F, M) / np.where(FF > 0, FF, 1.0)  # on the wrench axis
+        self.noise.begin(key, counter)
+        reading = self.sensor.measure(s, axis_point, F)
+        est = self.sensor.locate_contacts(reading, s, s[:, 2])
+        ok = est.valid
+        dst = np.flatnonzero(ok) if rows is None else rows[ok]
+        self.upper[dst], self.lower[dst] = est.upper[ok], est.lower[ok]
+        return est
+
+    def reset(self, rows, physics: GripperPhysics, key, counter) -> None:
+        rows = np.asarray(rows)
+        est = self._measure(physics, key[rows], counter[rows], rows)
+        mask = np.zeros(physics.num_envs, dtype=bool)
+        mask[rows] = True
+        # A sub-env without a valid first reading starts from the plate geometry: upper contact
+        # under the plate's centre, lower contact below it on z = 0.
+        bad = rows[~est.valid]
+        if bad.size:
+            s = physics.plate_position()
+            self.upper[bad] = s[bad]
+            self.lower[bad] = s[bad] * np.array([1.0, 1.0, 0.0])
+        self.pose.reset(mask, self.upper, self.lower)
+        self.stats.reset(mask)
+        self.coverage.reset(mask)
+        valid = np.zeros(physics.num_envs, dtype=bool)
+        valid[rows[est.valid]] = True
+        self._add(valid)
+        self._refit(rows, physics)
+
+    def update(self, physics: GripperPhysics, v_up: np.ndarray, dt: float, refit, key,
+               counter) -> None:
+        est = self._measure(physics, key, counter)
+        self.pose.update(est.upper, est.lower, est.valid, v_up, np.zeros_like(v_up), dt)
+        self._add(est.valid)
+        if len(refit):
+            self._refit(refit, physics)
+
+    def _add(self, valid: np.ndarray) -> None:
+        pts, mask = self.pose.body_points(self.upper, self.lower, valid)
+        self.stats.add(pts, mask)
+        self.coverage.add(pts, mask)
+
+    def _refit(self, rows: np.ndarray, physics: GripperPhysics) -> None:
+        """Refit the shape of rows from their streaming statistics (DESIGN §3.7).
+
+        At a fixed λ > 0 the fit is the regularized normal equations
+        f = (XᵀX + nλD)⁻¹ Xᵀy on the statistics' own XᵀX (``gram``), Xᵀy and D, solved
+        directly: the same coefficients as ``SHStatistics.solve(λ)`` (tested), without its
+        spectral decomposition (for GCV, dof, RSS), which costs ~5× as much.  λ = 0 uses
+        ``solve``.  Rows without a fit (fewer samples than coefficients, as ``solve`` rules)
+        observe the sphere of the mean sample radius.
+        """
+        if rows.size == 0:
+            return
+        stats, lam = self.stats, self.config.shape_lambda
+        n = stats.count[rows]
+        f = np.zeros((rows.size, self.p))
+        valid = n >= stats.p
+        if lam > 0:
+            fit = rows[valid]
+            if fit.size:
+                A = stats.gram(fit) + (n[valid] * lam)[:, None, None] * np.diag(stats.delta)
+                f[valid] = np.linalg.solve(A, stats.rho_moments[fit][..., None])[..., 0]
+        else:
+            sol = stats.solve(0.0, envs=rows)
+            valid = sol.valid
+            f[valid] = sol.coefficients[valid]
+        bad = ~valid
+        if bad.any():
+            with np.errstate(invalid="ignore", divide="ignore"):
+                r = stats.rho_moments[rows, 0] * np.sqrt(4 * np.pi) / n  # mean ρ
+            r = np.where(np.isfinite(r) & (n > 0), r, 0.5 * physics.plate_position()[rows, 2])
+            f[bad, 0] = r[bad] * np.sqrt(4 * np.pi)
+        self.coefficients[rows] = f
+
+
+class RollingCore:
+    """B sub-envs of a rolling task over one physics backend (module doc).
+
+    Args:
+        task: the task settings.
+        physics: the backend, with ``physics.num_envs`` = B.
+        objects_named: whether ``reset`` may choose among several objects (PlateRoll).
+        privileged: observe the true pose, contact axis and shape instead of sensing.
+        sensing: settings of the sensing observations (PlateRoll without ``privileged``); None
+            for the plate–ball, whose dead-reckoned orientation is exact.
+        shape_degree: degree of the observed shape coefficients (PlateRoll), None for none.
+        sensor_noise: :class:`~rollrl.sensing.SensorNoise` of the F/T sensor (sensing only).
+        planner: the in-env planner settings, or None.
+        residual: add the planner's action to the agent's (needs ``planner``).
+    """
+
+    def __init__(
+        self,
+        task: TaskConfig,
+        physics: GripperPhysics,
+        *,
+        objects_named: bool,
+        privileged: bool,
+        sensing: SensingConfig | None,
+        shape_degree: int | None,
+        sensor_noise=None,
+        planner: PlannerConfig | None = None,
+        residual: bool = False,
+    ):
+        if residual and planner is None:
+            raise InvalidInputError("residual=True needs a planner (planner='continuation')")
+        self.task = task
+        self.physics = physics
+        self.num_envs = B = physics.num_envs
+        self.objects: tuple[RollingObject, ...] = tuple(physics.objects)
+        self.objects_named = objects_named
+        self.privileged = privileged
+        self.residual = residual
+        self.sensing = (
+            None if sensing is None or privileged
+            else _Sensing(B, sensing, sensor_noise, getattr(physics, "grasp_force", 5.0))
+        )
+        self.shape_degree = shape_degree
+        if shape_degree is not None:
+            from rollrl.envs.objects import ObjectSet
+
+            true = ObjectSet("", "", self.objects).coefficients(shape_degree)
+            self._true_shape = true / (task.length_scale * np.sqrt(4 * np.pi))
+        self.planner = (
+            None if planner is None
+            else InEnvPlanner(planner, B, task.dt, task.max_speed, task.success_threshold)
+        )
+        self.layout = self._layout()
+        # Per-sub-env episode state.
+        self.key = _streams.seed_key(np.arange(B))
+        self.episode = np.zeros(B, dtype=np.uint64)
+        self.t = np.zeros(B, dtype=np.int64)
+        eye = np.broadcast_to(np.eye(3), (B, 3, 3))
+        self.R_goal = eye.copy()
+        self.R_start = eye.copy()
+        self.goal_rotation = eye.copy()  # ΔR_g
+        self.q_goal = np.tile([1.0, 0.0, 0.0, 0.0], (B, 1))
+        self.goal_xy = np.zeros((B, 2))
+        self.prev_error = np.zeros(B)
+        self.prev_position_error = np.zeros(B)
+        self.travel = np.zeros(B)
+        self.last_action = np.zeros((B, 2))
+        self.error = np.zeros(B)
+        self.est_error = np.zeros(B)
+        self.E = eye.copy()  # E = ΔR_g R̂ᵀ, what the observation sees
+        self.q_E = np.tile([1.0, 0.0, 0.0, 0.0], (B, 1))
+
+    # -- observation layout ------------------------------------------------------------------------
+    def _layout(self) -> ObservationLayout:
+        f = [
+            ObservationField("orientation_error", 3, -np.pi, np.pi),
+            ObservationField("orientation_error_quat", 4, -1.0, 1.0),
+            ObservationField("time_left", 1, 0.0, 1.0),
+        ]
+        if self.task.position_goal:
+            f.append(ObservationField("position_error", 2, -_CLIP, _CLIP))
+        if self.shape_degree is not None:
+            p = (self.shape_degree + 1) ** 2
+            f += [
+                ObservationField("contact_axis", 3, -_CLIP, _CLIP),
+                ObservationField("shape", p, -_CLIP, _CLIP),
+                ObservationField("coverage", 1, 0.0, 1.0),
+            ]
+        if self.planner is not None:
+            f.append(ObservationField("planner_action", 2, -1.0, 1.0))
+        return ObservationLayout(f)
+
+    # -- seeding ----------------------------------------------------------------------------------
+    def seed(self, rows, seeds) -> None:
+        """Seed sub-envs ``rows`` (int seeds, [k]); their next reset is their episode 0."""
+        rows = np.asarray(rows, dtype=np.int64)
+        self.key[rows] = _streams.seed_key(np.asarray(seeds, dtype=np.int64))
+        self.episode[rows] = 0
+
+    # -- reset ------------------------------------------------------------------------------------
+    def _check_options(self, options: dict) -> dict:
+        if not isinstance(options, dict):
+            raise InvalidInputError(f"reset options must be a dict, got {type(options).__name__}")
+        allowed = set(RESET_OPTIONS)
+        if not self.task.position_goal:
+            allowed.discard("goal_position")
+        if not self.objects_named:
+            allowed.discard("object")
+        unknown = sorted(set(options) - allowed)
+        if unknown:
+            hint = ""
+            if "goal_position" in unknown:
+                hint = " ('goal_position' needs position_goal=True)"
+            elif "object" in unknown:
+                hint = " ('object' needs an env with an object set, e.g. PlateRoll-v0)"
+            raise InvalidInputError(
+                f"reset: unknown option(s) {unknown}{hint}; valid options are {sorted(allowed)}"
+            )
+        out = {}
+        for name in ("initial_orientation", "goal_orientation"):
+            if name in options:
+                q = _as_vector(name, options[name], 4)
+                nq = np.linalg.norm(q)
+                if nq < 1e-9:
+                    raise InvalidInputError(f"reset option {name!r}: the quaternion (w, x, y, z) "
+                                            f"must be non-zero, got {q.tolist()}")
+                out[name] = q / nq
+        for name in ("initial_position", "goal_position"):
+            if name in options:
+                out[name] = _as_vector(name, options[name], 2)
+        if "object" in options:
+            out["object"] = self._object_index(options["object"])
+        return out
+
+    def _object_index(self, value) -> int:
+        if isinstance(value, str):
+            names = [o.name for o in self.objects]
+            if value not in names:
+                raise InvalidInputError(
+                    f"reset option 'object': no object named {value!r} in this set (names like "
+                    f"{names[0]!r} .. {names[-1]!r})"
+                )
+            return names.index(value)
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise InvalidInputError(
+                f"reset option 'object' must be an index or a name, got {value!r}"
+            )
+        if not 0 <= int(value) < len(self.objects):
+            raise InvalidInputError(f"reset option 'object' must be in [0, {len(self.objects)}), "
+                                    f"got {value}")
+        return int(value)
+
+    def reset(self, rows, options: list[dict | None] | None = None) -> None:
+        """Start new episodes in sub-envs ``rows`` (int [k]); ``options[i]`` for ``rows[i]``.
+
+        Raises:
+            InvalidInputError: an unknown option key or a bad value (the message names it).
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        k = rows.size
+        if k == 0:
+            return
+        checked = [self._check_options(o) if o else {} for o in (options or [None] * k)]
+        task = self.task
+        key, ep = self.key[rows], self.episode[rows]
+        z = _streams.normal(key, ep, _streams.RESET_STREAM, 12)
+        w = _streams.uniform(key, ep, _streams.RESET_STREAM + 1, 4)
+        q0 = _streams.haar_quaternions(z[:, 0:4])
+        q_goal = _streams.haar_quaternions(z[:, 4:8])
+        axis = z[:, 8:11] / np.linalg.norm(z[:, 8:11], axis=1, keepdims=True)
+        obj = np.minimum((w[:, 1] * len(self.objects)).astype(np.int64), len(self.objects) - 1)
+        xy0 = np.zeros((k, 2))
+        radius = task.goal_position_radius * np.sqrt(w[:, 2])
+        phase = 2 * np.pi * w[:, 3]
+        offset = radius[:, None] * np.stack([np.cos(phase), np.sin(phase)], axis=1)
+        goal_given = np.zeros(k, dtype=bool)
+        for i, o in enumerate(checked):  # explicit options (evaluation suites; not the hot path)
+            if "initial_orientation" in o:
+                q0[i] = o["initial_orientation"]
+            if "goal_orientation" in o:
+                q_goal[i] = o["goal_orientation"]
+                goal_given[i] = True
+            if "initial_position" in o:
+                xy0[i] = o["initial_position"]
+            if "object" in o:
+                obj[i] = o["object"]
+        R0 = quat_to_matrix(q0)
+        R_goal = quat_to_matrix(q_goal)
+        if task.goal_max_angle is not None:
+            near = exp_so3(axis * (w[:, :1] * task.goal_max_angle)) @ R0
+            R_goal = np.where(goal_given[:, None, None], R_goal, near)
+        goal_xy = xy0 + offset
+        for i, o in enumerate(checked):
+            if "goal_position" in o:
+                goal_xy[i] = o["goal_position"]
+        self.physics.reset(rows, q0, xy0, obj)
+        self.R_start[rows] = R0
+        self.R_goal[rows] = R_goal
+        self.q_goal[rows] = matrix_to_quat(R_goal)
+        self.goal_rotation[rows] = R_goal @ np.swapaxes(R0, 1, 2)
+        self.goal_xy[rows] = goal_xy
+        self.t[rows] = 0
+        self.travel[rows] = 0.0
+        self.last_action[rows] = 0.0
+        if self.sensing is not None:
+            self.sensing.reset(rows, self.physics, self.key, self._noise_counter())
+        self._errors(rows)
+        self.prev_error[rows] = self.error[rows]
+        self.prev_position_error[rows] = self._position_error(rows)
+        self.episode[rows] += np.uint64(1)
+        if self.planner is not None:
+            self.planner.reset(rows, self.estimated_state(rows),
+                               [self.planner_goal(int(r)) for r in rows],
+                               [self.planner_model(int(r)) for r in rows])
+            self.planner.act(rows, self.estimated_state(rows))
+
+    def _noise_counter(self) -> np.ndarray:
+        return (self.episode << np.uint64(24)) + self.t.astype(np.uint64)
+
+    # -- errors -----------------------------------------------------------------------------------
+    def _errors(self, rows=None) -> None:
+        """True θ, the observed E = ΔR_g R̂ᵀ, its quaternion and θ̂ for rows (all if None)."""
+        sl = slice(None) if rows is None else rows
+        R = self.physics.rotation() if rows is None else self.physics.rotation()[rows]
+        E_true = self.R_goal[sl] @ np.swapaxes(R, 1, 2)
+        q_true = matrix_to_quat(E_true)
+        self.error[sl] = 2.0 * np.arctan2(np.linalg.norm(q_true[:, 1:], axis=1), q_true[:, 0])
+        if self.sensing is None:
+            self.E[sl], self.q_E[sl] = E_true, q_true
+            self.est_error[sl] = self.error[sl]
+        else:
+            E = self.goal_rotation[sl] @ np.swapaxes(self.sensing.pose.R[sl], 1, 2)
+            q = matrix_to_quat(E)
+            self.E[sl], self.q_E[sl] = E, q
+            self.est_error[sl] = 2.0 * np.arctan2(np.linalg.norm(q[:, 1:], axis=1), q[:, 0])
+
+    def _lower_contact(self, rows=None) -> np.ndarray:
+        """p: the lower contact's (x, y), measured with sensing, true otherwise, [k, 2]."""
+        if self.sensing is not None:
+            p = self.sensing.lower[:, :2]
+        else:
+            p = self.physics.contacts()[1][:, :2]
+        return p if rows is None else p[rows]
+
+    def _position_error(self, rows=None) -> np.ndarray:
+        if not self.task.position_goal:
+            return np.zeros(self.num_envs if rows is None else len(rows))
+        true = self.physics.contacts()[1][:, :2]
+        g = self.goal_xy
+        d = np.linalg.norm(g - true, axis=1)
+        return d if rows is None else d[rows]
+
+    # -- observation ------------------------------------------------------------------------------
+    def observe(self, rows=None) -> np.ndarray:
+        """Observations of rows (default all), float32 [k, D], inside the layout's bounds."""
+        sl = slice(None) if rows is None else np.asarray(rows)
+        L = self.layout
+        k = self.num_envs if rows is None else len(rows)
+        obs = np.empty((k, L.size))
+        q = self.q_E[sl]
+        obs[:, L.slices["orientation_error"]] = quat_to_rotvec(q)
+        obs[:, L.slices["orientation_error_quat"]] = q
+        obs[:, L.slices["time_left"]] = (1.0 - self.t[sl] / self.task.max_steps)[:, None]
+        ell = self.task.length_scale
+        if "position_error" in L:
+            obs[:, L.slices["position_error"]] = (self.goal_xy[sl] - self._lower_contact(sl)) / ell
+        if "shape" in L:
+            if self.sensing is None:
+                c_top, c_bot = self.physics.contacts()
+                obs[:, L.slices["contact_axis"]] = (c_top[sl] - c_bot[sl]) / ell
+                obs[:, L.slices["shape"]] = self._true_shape[self.physics.object_index[sl]]
+                obs[:, L.slices["coverage"]] = 1.0
+            else:
+                s = self.sensing
+                obs[:, L.slices["contact_axis"]] = (s.upper[sl] - s.lower[sl]) / ell
+                obs[:, L.slices["shape"]] = s.coefficients[sl] / (ell * np.sqrt(4 * np.pi))
+                obs[:, L.slices["coverage"]] = s.coverage.fraction[sl][:, None]
+        if self.planner is not None:
+            obs[:, L.slices["planner_action"]] = self.planner.action[sl]
+        np.clip(obs, L.low, L.high, out=obs)
+        return obs.astype(np.float32)
+
+    # -- step -------------------------------------------------------------------------------------
+    def check_action(self, action) -> np.ndarray:
+        """Validate actions [B, 2]: raise on a wrong shape or a NaN/inf, clip to [−1, 1]."""
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"action must be a numeric array, got {action!r}") from exc
+        if a.shape != (self.num_envs, 2):
+            want = "(2,)" if self.num_envs == 1 else f"({self.num_envs}, 2)"
+            raise InvalidInputError(
+                f"action must have shape {want} (upper-plate velocity (v_x, v_y) / max_speed), "
+                f"got {np.shape(action)}"
+            )
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))[0].tolist()
+            raise InvalidInputError(f"action contains a non-finite value at {bad}: "
+                                    f"{a[tuple(bad)]}")
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Step every sub-env; returns (reward [B], terminated [B], truncated [B], info arrays).
+
+        The observation after the step is :meth:`observe`.  Actions are validated by
+        :meth:`check_action` (clip out of range, raise on NaN or a wrong shape).
+        """
+        task, rw = self.task, self.task.reward
+        a = self.check_action(action)
+        if self.residual:
+            a = np.clip(a + self.planner.action, -1.0, 1.0)
+        was_singular = self.physics.singular()
+        v = a * task.max_speed * ~was_singular[:, None]
+        gap0 = self.physics.plate_position()[:, 2]
+        self.physics.step(v, task.dt)
+        self.t += 1
+        self.travel += np.linalg.norm(v, axis=1) * task.dt
+        self.last_action = a
+        singular = self.physics.singular()
+        if self.sensing is not None:
+            gdot = (self.physics.plate_position()[:, 2] - gap0) / task.dt
+            v_up = np.concatenate([v, gdot[:, None]], axis=1)
+            refit = np.flatnonzero(self.t % self.sensing.config.shape_every == 0)
+            self.sensing.update(self.physics, v_up, task.dt, refit, self.key,
+                                self._noise_counter())
+        self._errors()
+        pos_err = self._position_error()
+        success = self.error < task.success_threshold
+        if task.position_goal:
+            success &= pos_err < task.position_threshold
+        new_singular = singular & ~was_singular
+        terms = {
+            "reward_progress": rw.progress * (self.prev_error - self.error),
+            "reward_action": -rw.action * np.sum(a * a, axis=1),
+            "reward_success": rw.success * success,
+            "reward_singular": -rw.singular * new_singular,
+        }
+        if task.position_goal:
+            terms["reward_position"] = rw.position * (self.prev_position_error - pos_err) / (
+                task.length_scale)
+        reward = sum(terms.values())
+        self.prev_error = self.error.copy()
+        self.prev_position_error = pos_err
+        terminated = success | singular
+        truncated = (self.t >= task.max_steps) & ~terminated
+        if self.planner is not None:
+            self.planner.act(np.arange(self.num_envs), self.estimated_state())
+        info = self.info(success, singular, terms, pos_err)
+        return reward, terminated, truncated, info
+
+    def info(self, success=None, singular=None, terms=None, pos_err=None) -> dict[str, np.ndarray]:
+        """The info arrays of every sub-env (fresh arrays; ground truth where named so)."""
+        B = self.num_envs
+        if success is None:  # after a reset
+            success = self.error < self.task.success_threshold
+            if self.task.position_goal:
+                success &= self._position_error() < self.task.position_threshold
+            singular = self.physics.singular()
+            pos_err = self._position_error()
+        _, c_bot = self.physics.contacts()
+        info = {
+            "orientation": self.physics.orientation(),
+            "goal_orientation": self.q_goal.copy(),
+            "orientation_error": self.error.copy(),
+            "is_success": success.copy(),
+            "plate_travel": self.travel.copy(),
+            "object_position": self.physics.position(),
+            "contact_position": c_bot[:, :2].copy(),
+            "steps": self.t.copy(),
+            "singular": singular.copy(),
+        }
+        if self.task.position_goal:
+            info["goal_position"] = self.goal_xy.copy()
+            info["position_error"] = pos_err.copy()
+        if self.objects_named:
+            info["object"] = self.physics.object_index.copy()
+        if self.sensing is not None:
+            info["estimated_orientation_error"] = self.est_error.copy()
+            info["coverage"] = self.sensing.coverage.fraction
+        if self.planner is not None:
+            info["planner_action"] = self.planner.action.copy()
+        zero = np.zeros(B)
+        for name in ("reward_progress", "reward_action", "reward_success", "reward_singular"):
+            info[name] = zero.copy() if terms is None else terms[name]
+        if self.task.position_goal:
+            info["reward_position"] = zero.copy() if terms is None else terms["reward_position"]
+        return info
+
+    # -- the planner's view ------------------------------------------------------------------------
+    def estimated_state(self, rows=None) -> np.ndarray:
+        """x̂ in the Plates layout [k, 17]: the truth, or the sensing estimate (its own frame)."""
+        x = self.physics.state()
+        if self.sensing is not None:
+            pose = self.sensing.pose
+            x[:, :9] = pose.R.reshape(-1, 9)
+            x[:, 9:12] = pose.o
+        return x if rows is None else x[np.asarray(rows)]
+
+    def planner_goal(self, row: int):
+        """The planning goal of sub-env ``row``, in the frame of :meth:`estimated_state`."""
+        R = self.R_goal[row] if self.sensing is None else self.goal_rotation[row]
+        if self.task.position_goal:
+            return OrientationContactGoal(R, self.goal_xy[row], self.task.length_scale)
+        return OrientationGoal(R)
+
+    def planner_model(self, row: int):
+        """The kinematic model the planner uses for sub-env ``row``.
+
+        The plate–ball's own model; the true surface with privileged observations (an oracle);
+        otherwise the current reconstruction, if it exists and is convex, else a sphere of the
+        mean sample radius.
+        """
+        from rollrl.geometry import Sphere
+        from rollrl.kinematics.plates import PlateBall, Plates
+
+        system = getattr(self.physics, "system", None)
+        if isinstance(system, PlateBall):
+            return system
+        if self.sensing is None:
+            return _plates_for(self.objects[self.physics.object_index[row]].surface)
+        try:
+            surface = self.sensing.stats.to_surface(row, self.sensing.config.shape_lambda,
+                                                    convexity="raise")
+            return Plates(surface)
+        except RollrlError:  # no fit yet, or a non-convex one: a sphere of the mean radius
+            r = float(self.sensing.coefficients[row, 0] / np.sqrt(4 * np.pi))
+            return Plates(Sphere(max(r, 1e-3)))
+
+
+_PLATES_CACHE: dict[int, object] = {}
+
+
+def _plates_for(surface):
+    """One Plates model per true surface (planner oracles are reused across episodes)."""
+    from rollrl.kinematics.plates import Plates
+
+    key = id(surface)
+    if key not in _PLATES_CACHE:
+        _PLATES_CACHE[key] = Plates(surface)
+    return _PLATES_CACHE[key]
+
+
+def _as_vector(name: str, value, size: int) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"reset option {name!r} must be numeric, got {value!r}") from exc
+    if v.shape != (size,):
+        raise InvalidInputError(f"reset option {name!r} must have shape ({size},), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidInputError(f"reset option {name!r} must be finite, got {v.tolist()}")
+    return v

@@ -1,0 +1,655 @@
+"""Object sets for the rolling envs, and a batch of different convex bodies for the kinematics.
+
+Notation (DESIGN §3.2, §3.7; :mod:`rollrl.geometry.star`):
+
+- ρ(u, v) = Σ_{l≤N} Σ_{|m|≤l} f_lm Y_lm(u, v): radius of a star-shaped body (m) about its body
+  origin, f its spherical-harmonic coefficients, [p] with p = (N + 1)².
+- κ₁ ≤ κ₂: principal curvatures (1/m); ρ_max the largest radius.  An object is admitted to a
+  set only if it is *well* convex, κ₁·ρ_max ≥ ``MIN_CONVEXITY`` on the check grid (radius of
+  curvature at most ρ_max/0.15): a barely convex body makes the contacts jump (s(n) moves by
+  1/κ₁ per radian of rolling) and the support solve ill-conditioned.
+- s(n): body-frame support point of direction n.
+
+Families (semi-axes and radii in m):
+
+| family | surface | parameters |
+|---|---|---|
+| ``sphere`` | ``Sphere`` | r = 0.03 (one object) |
+| ``ellipsoids`` | ``Ellipsoid`` (exact) | semi-axes ~ U[0.015, 0.045] |
+| ``superellipsoids`` | ``StarSurface.from_function`` | axes ~ U[0.018, 0.04]; ε ~ U[0.7, 1.25] |
+| ``star`` | ``StarSurface``, N = 4 | f₀₀ = ρ̄√(4π), ρ̄ ~ U[0.02, 0.035]; f_lm ~ N(0, σ_l²) |
+| ``mixed`` | the three families above, interleaved | |
+
+with σ_l = 0.25 f₀₀ / (l(l + 1)√(2l + 1)) for the random star bodies (smooth: high degrees
+decay) and the superellipsoids' projection keeping only the even degrees (the body is even).
+
+The superellipsoid's inside–outside function (|x/a|^{2/ε₂} + |y/b|^{2/ε₂})^{ε₂/ε₁} + |z/c|^{2/ε₁}
+evaluated on the unit direction d gives ρ(d) = F(d)^{−ε₁/2}; its projection onto degree 4 (the
+degree of the cubic harmonics that carry the boxiness) is a smooth body (the exact shape has
+flat or pointed spots, which are not strictly convex).
+
+Splits: each family draws its ``train`` and ``test`` objects from two disjoint, fixed seed
+sequences (``numpy.random.SeedSequence([family, split])``), rejecting bodies that are not well
+convex, so the held-out objects are never seen in training and every process sees the same
+objects.  Constructed sets are cached per process.
+
+:class:`ShapeBatch` presents B different bodies (one per env) as one
+:class:`~rollrl.geometry.surface.Surface` whose support map is evaluated row by row, so
+``Plates(ShapeBatch(...))`` steps B envs with B different objects in one array operation:
+ellipsoid rows in closed form, harmonic rows by the generic warm-started Newton solve of
+:meth:`Surface.support_parameters` on a per-row coefficient table.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollrl._validation import as_array
+from rollrl.errors import (
+    ConvergenceError,
+    InvalidInputError,
+    NonConvexSurfaceError,
+    SingularConfigurationError,
+)
+from rollrl.geometry import Ellipsoid, Sphere, StarSurface
+from rollrl.geometry.analytic import direction_jet, direction_parameters
+from rollrl.geometry.harmonics import (
+    harmonic_indices,
+    n_coefficients,
+    real_sph_harm,
+    sphere_quadrature,
+)
+from rollrl.geometry.so3 import cross
+from rollrl.geometry.surface import (
+    ContactGeometry,
+    Surface,
+    SurfaceJet,
+    contact_geometry_from_jet,
+)
+
+__all__ = [
+    "FAMILIES",
+    "MIN_CONVEXITY",
+    "SPLITS",
+    "ObjectSet",
+    "RollingObject",
+    "ShapeBatch",
+    "object_set",
+]
+
+MIN_CONVEXITY = 0.15
+"""Admission rule of the sets: κ₁·ρ_max ≥ this on the convexity check grid."""
+
+SPLITS = ("train", "test")
+"""The fixed splits of every object set."""
+
+_SIZES = {"train": 32, "test": 8}
+_FAMILY_IDS = {"sphere": 0, "ellipsoids": 1, "superellipsoids": 2, "star": 3}
+FAMILIES = (*_FAMILY_IDS, "mixed")
+"""Names accepted by :func:`object_set`."""
+
+
+@dataclass(frozen=True)
+class RollingObject:
+    """One convex body of an object set.
+
+    Attributes:
+        name: unique within its set, e.g. ``"star/train/3"``.
+        family: ``"sphere"``, ``"ellipsoids"``, ``"superellipsoids"`` or ``"star"``.
+        surface: the true surface in its body frame (strictly convex).
+        semi_axes: (a, b, c) in m for spheres and ellipsoids (closed-form support map), else
+            None.
+        coefficients: f of ρ (body frame, m), [(N + 1)²] at the body's own degree N: exact for
+            harmonic bodies (N = 4), the L² projection onto degree 6
+            for spheres and ellipsoids (for shape observations only; their kinematics is exact).
+        max_radius: ρ_max, m.
+        centrally_symmetric: whether s(−n) = −s(n).
+    """
+
+    name: str
+    family: str
+    surface: Surface
+    semi_axes: tuple[float, float, float] | None
+    coefficients: np.ndarray
+    max_radius: float
+    centrally_symmetric: bool
+
+
+def _pad(f: np.ndarray, degree: int) -> np.ndarray:
+    out = np.zeros(n_coefficients(degree))
+    out[: f.shape[0]] = f
+    return out
+
+
+def _project(rho_fn, degree: int) -> np.ndarray:
+    return StarSurface.from_function(rho_fn, degree).coefficients.copy()
+
+
+def _ellipsoid_rho(a, b, c):
+    def rho(u, v):
+        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)])
+        return 1.0 / np.sqrt((d[0] / a) ** 2 + (d[1] / b) ** 2 + (d[2] / c) ** 2)
+
+    return rho
+
+
+def _superellipsoid_rho(a, b, c, e1, e2):
+    def rho(u, v):
+        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)])
+        xy = np.abs(d[0] / a) ** (2 / e2) + np.abs(d[1] / b) ** (2 / e2)
+        return (xy ** (e2 / e1) + np.abs(d[2] / c) ** (2 / e1)) ** (-e1 / 2)
+
+    return rho
+
+
+def _well_convex(s: StarSurface) -> bool:
+    return bool(s.is_convex and s.convexity.min_curvature * s.max_radius >= MIN_CONVEXITY)
+
+
+def _draw(family: str, rng: np.random.Generator, name: str) -> RollingObject | None:
+    """One candidate body of ``family`` (None if rejected as not well convex)."""
+    if family == "ellipsoids":
+        axes = tuple(float(a) for a in rng.uniform(0.015, 0.045, 3))
+        coef = _project(_ellipsoid_rho(*axes), 6)
+        return RollingObject(
+            name, family, Ellipsoid(axes), axes, coef, max(axes), centrally_symmetric=True
+        )
+    if family == "superellipsoids":
+        a, b, c = rng.uniform(0.018, 0.04, 3)
+        e1, e2 = rng.uniform(0.7, 1.25, 2)
+        f = _project(_superellipsoid_rho(a, b, c, e1, e2), 4)
+        l, _ = harmonic_indices(4)
+        f[l % 2 == 1] = 0.0  # the body is even: drop the projection's rounding in odd degrees
+        s = StarSurface(f, 4, name=name)
+        if not _well_convex(s):
+            return None
+        return RollingObject(name, family, s, None, f, s.max_radius, True)
+    if family == "star":
+        N = 4
+        l, _ = harmonic_indices(N)
+        f = np.zeros(n_coefficients(N))
+        f[0] = rng.uniform(0.02, 0.035) * np.sqrt(4 * np.pi)
+        ll = l[1:]
+        sigma = 0.25 * f[0] / (ll * (ll + 1) * np.sqrt(2 * ll + 1))
+        f[1:] = rng.standard_normal(f.shape[0] - 1) * sigma
+        s = StarSurface(f, N, name=name)
+        if not _well_convex(s):
+            return None
+        return RollingObject(name, family, s, None, f, s.max_radius, False)
+    raise InvalidInputError(f"unknown object family {family!r}; choose one of {FAMILIES}")
+
+
+@dataclass(frozen=True)
+class ObjectSet:
+    """A fixed, named list of convex bodies (one split of one family).
+
+    Attributes:
+        name: the family, e.g. ``"star"``.
+        split: ``"train"`` or ``"test"``.
+        objects: the bodies, in a fixed order (indices are the ``object`` reset option).
+    """
+
+    name: str
+    split: str
+    objects: tuple[RollingObject, ...]
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def __getitem__(self, i: int) -> RollingObject:
+        return self.objects[i]
+
+    def coefficients(self, degree: int) -> np.ndarray:
+        """All objects' f truncated or zero-padded to degree N, [n_objects, (N + 1)²] (m).
+
+        Truncating an L² projection is the L² projection onto the lower degree (the harmonics
+        are orthonormal), so row i is the best degree-N approximation of body i's ρ.
+        """
+        p = n_coefficients(degree)
+        out = np.zeros((len(self.objects), p))
+        for i, o in enumerate(self.objects):
+            k = min(p, o.coefficients.shape[0])
+            out[i, :k] = o.coefficients[:k]
+        return out
+
+
+@functools.cache
+def _family(family: str, split: str) -> ObjectSet:
+    if family == "sphere":
+        s = Sphere(0.03)
+        coef = _pad(StarSurface.sphere(0.03).coefficients.copy(), 6)
+        obj = RollingObject(f"sphere/{split}/0", "sphere", s, (0.03,) * 3, coef, 0.03, True)
+        return ObjectSet(family, split, (obj,))
+    seq = np.random.SeedSequence([_FAMILY_IDS[family], SPLITS.index(split)])
+    rng = np.random.default_rng(seq)
+    objects: list[RollingObject] = []
+    for _ in range(50 * _SIZES[split]):
+        if len(objects) == _SIZES[split]:
+            break
+        obj = _draw(family, rng, f"{family}/{split}/{len(objects)}")
+        if obj is not None:
+            objects.append(obj)
+    else:  # pragma: no cover - the acceptance rates are ~50 %
+        raise RuntimeError(f"object set {family}/{split}: too many rejected draws")
+    return ObjectSet(family, split, tuple(objects))
+
+
+def object_set(name: str = "mixed", split: str = "train") -> ObjectSet:
+    """The object set ``name`` (one of :data:`FAMILIES`), split ``"train"`` or ``"test"``.
+
+    Cached: the first call of a family builds and convexity-checks its bodies (about a second),
+    later calls return the same objects.
+
+    Raises:
+        InvalidInputError: an unknown set name or split.
+    """
+    if name not in FAMILIES:
+        raise InvalidInputError(f"object_set: unknown set {name!r}; choose one of {FAMILIES}")
+    if split not in SPLITS:
+        raise InvalidInputError(f"object_set: unknown split {split!r}; choose one of {SPLITS}")
+    if name != "mixed":
+        return _family(name, split)
+    parts = [_family(f, split).objects for f in ("ellipsoids", "superellipsoids", "star")]
+    mixed = tuple(o for group in zip(*parts, strict=True) for o in group)
+    return ObjectSet("mixed", split, mixed)
+
+
+# -- a batch of different bodies as one surface ---------------------------------------------------
+class _RowHarmonics(Surface):
+    """Star bodies, one per row: ρ_b(u, v) = Σ_k F[b, k] Y_k(u, v) for chart points uv [k, 2]."""
+
+    is_convex = True
+    azimuth_elevation_chart = True
+    name = "ShapeBatch rows"
+
+    def __init__(self, F: np.ndarray, degree: int):
+        self.F = F
+        self.degree = degree
+
+    def jet(self, uv):
+        """Per-row chart jet c = ρ_b d at uv [k, 2], each [k, 3]."""
+        uv = np.asarray(uv, dtype=np.float64)
+        Y = real_sph_harm(self.degree, uv[..., 0], uv[..., 1], derivatives=2)
+        # Contiguous operands: the same summation order whatever the batch size, so a row's
+        # result does not depend on which other rows share the call (bitwise reproducible).
+        F = np.ascontiguousarray(self.F)
+        r, r_u, r_v, r_uu, r_uv, r_vv = (
+            np.einsum("bk,bk->b", F, np.ascontiguousarray(y))[:, None]
+            for y in (Y.value, Y.d_u, Y.d_v, Y.d_uu, Y.d_uv, Y.d_vv)
+        )
+        d = direction_jet(uv)
+        return SurfaceJet(
+            c=r * d.c,
+            c_u=r_u * d.c + r * d.c_u,
+            c_v=r_v * d.c + r * d.c_v,
+            c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
+            c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
+            c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
+        )
+
+    def geometry_rows(self, rows: np.ndarray, uv: np.ndarray) -> ContactGeometry:
+        """Montana's quantities of rows ``rows`` at uv [k, 2] (non-strict, for the solve)."""
+        sub = _RowHarmonics(self.F[rows], self.degree)
+        return contact_geometry_from_jet(sub.jet(uv), name=self.name, strict=False)
+
+
+def _angle(normal: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Angle between unit vectors [k, 3] (rad), accurate at 0 and π."""
+    return np.arctan2(np.linalg.norm(cross(normal, n), axis=-1), np.sum(normal * n, axis=-1))
+
+
+def _take(g: ContactGeometry, keep: np.ndarray) -> ContactGeometry:
+    return ContactGeometry(g.point[keep], g.frame[keep], g.metric[keep], g.curvature[keep],
+                           g.torsion[keep])
+
+
+_POLE_MARGIN = 1e-3
+"""The fast solve hands a row to the generic one when its iterate comes within this of a pole."""
+
+
+def _inverse_km(g: ContactGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(K M)⁻¹ [k, 2, 2] in closed form and det(K M) [k] of a batch of contact geometries."""
+    KM = g.curvature @ g.metric
+    det = KM[:, 0, 0] * KM[:, 1, 1] - KM[:, 0, 1] * KM[:, 1, 0]
+    adj = np.stack([KM[:, 1, 1], -KM[:, 0, 1], -KM[:, 1, 0], KM[:, 0, 0]], -1).reshape(-1, 2, 2)
+    safe = np.where(det > 0, det, 1.0)
+    return adj / safe[:, None, None], det
+
+
+def _gauss_step(uv, frame_xy, inv_km, normal, n) -> np.ndarray:
+    """One Newton step on the Gauss map from α towards n*, [k, 2].
+
+    At α the normal is ``normal``, the Gauss frame's x and y are the rows of frame_xy
+    [k, 2, 3] and (K M)⁻¹ is inv_km; the step turns n through the whole angle θ, stepping on the
+    sphere of directions (the step of :meth:`Surface.support_parameters`).
+    """
+    tang = np.einsum("kji,ki->kj", frame_xy, n)
+    sin_err = np.linalg.norm(tang, axis=-1)
+    err = _angle(normal, n)
+    gain = np.where(sin_err > 0, err / np.maximum(sin_err, 1e-300), 1.0)
+    delta = np.einsum("kij,kj->ki", inv_km, tang * gain[:, None])
+    dj = direction_jet(uv)
+    return direction_parameters(dj.c + dj.c_u * delta[:, :1] + dj.c_v * delta[:, 1:])
+
+
+def _fast_support(surf: _RowHarmonics, n: np.ndarray, uv0: np.ndarray, tol: float,
+                  max_iter: int = 10):
+    """Active-set Newton on the Gauss map for the support points of rows (n [k, 3] unit).
+
+    The same step as :meth:`Surface.support_parameters` on an azimuth–elevation chart (turn
+    n(α) through the whole angle θ towards n*, step on the sphere of directions, halve while
+    the angle does not drop), but each iteration evaluates only the rows not yet converged, so a
+    batch costs about as many jets as its slowest rows need, not max-iterations × rows.  Rows
+    that come near a pole of the chart (where K in this chart is ill-conditioned), meet a
+    non-positive K M or do not converge are returned as not ok, for the generic solve.
+
+    Returns:
+        (α [k, 2], ok [k] bool, the surface points c(α) [k, 3], and the Gauss-frame axes x, y
+        [k, 2, 3] and (K M)⁻¹ [k, 2, 2] at α for the next warm start's predictor; the last three
+        valid where ok).
+    """
+    k = n.shape[0]
+    uv = uv0.copy()
+    ok = np.zeros(k, dtype=bool)
+    points = np.zeros((k, 3))
+    frame_xy = np.zeros((k, 2, 3))
+    inv_out = np.zeros((k, 2, 2))
+    act = np.arange(k)
+    g = surf.geometry_rows(act, uv)
+    err = _angle(g.normal, n)
+    for _ in range(max_iter):
+        inv_km, det = _inverse_km(g)
+        done = err < tol
+        d_act = act[done]
+        ok[d_act] = True
+        points[d_act] = g.point[done]
+        frame_xy[d_act] = np.swapaxes(g.frame[done][..., :2], -1, -2)
+        inv_out[d_act] = inv_km[done]
+        keep = ~done & (det > 0)
+        if not keep.any():
+            return uv, ok, points, frame_xy, inv_out
+        act, g, err, inv_km = act[keep], _take(g, keep), err[keep], inv_km[keep]
+        base = uv[act]
+        xy = np.swapaxes(g.frame[..., :2], -1, -2)
+        trial = _gauss_step(base, xy, inv_km, g.normal, n[act])
+        g_t = surf.geometry_rows(act, trial)
+        err_t = _angle(g_t.normal, n[act])
+        step = np.ones(act.shape[0])
+        for _ in range(8):  # halve the rows whose angle did not drop
+            worse = err_t >= err
+            if not worse.any():
+                break
+            w = np.flatnonzero(worse)
+            step[w] *= 0.5
+            full = _gauss_step(base[w], xy[w], inv_km[w], g.normal[w], n[act[w]])
+            dj0, dj1 = direction_jet(base[w]).c, direction_jet(full).c
+            trial[w] = direction_parameters(dj0 + step[w, None] * (dj1 - dj0))
+            g_w = surf.geometry_rows(act[w], trial[w])
+            for a, b in zip((g_t.point, g_t.frame, g_t.metric, g_t.curvature, g_t.torsion),
+                            (g_w.point, g_w.frame, g_w.metric, g_w.curvature, g_w.torsion),
+                            strict=True):
+                a[w] = b
+            err_t[w] = _angle(g_w.normal, n[act[w]])
+        near_pole = np.abs(np.cos(trial[:, 1])) < _POLE_MARGIN
+        fine = (err_t < err) & ~near_pole
+        uv[act] = trial
+        act, g, err = act[fine], _take(g_t, fine), err_t[fine]
+        if not act.size:
+            return uv, ok, points, frame_xy, inv_out
+    inv_km, _ = _inverse_km(g)
+    done = err < tol
+    ok[act[done]] = True
+    points[act[done]] = g.point[done]
+    frame_xy[act[done]] = np.swapaxes(g.frame[done][..., :2], -1, -2)
+    inv_out[act[done]] = inv_km[done]
+    return uv, ok, points, frame_xy, inv_out
+
+
+_GRID = sphere_quadrature(12)
+_GRID_UV = np.stack([_GRID.u, _GRID.v], axis=-1)  # [G, 2] cold-start candidates
+_SOLVE_TOL = 1e-7
+"""Angle tolerance (rad) of the support solve: the contact point is then exact to ~1e-7 times
+the radius of curvature (a few nm for these bodies), far inside the integrator's error."""
+
+
+class ShapeBatch(Surface):
+    """B convex bodies, row b of every batched query belonging to body b.
+
+    Use it as the surface of :class:`~rollrl.kinematics.plates.Plates`: every query it answers
+    must be batched as [B, 3] (one direction per env), which is how the plates model asks
+    (``contacts``, ``rates``, ``step``, ``width``).  Spheres and ellipsoids are answered in
+    closed form; harmonic bodies by Newton's method on the Gauss map, rows grouped by degree.
+
+    The harmonic solve is warm-started from the last solution of each row: two slots per row,
+    one for each of the two antipodal directions the plates model asks for (the upper contact's
+    n and the lower contact's −n); a query equal to a slot's direction returns its point without
+    solving, and a centrally symmetric row answers −n from n's slot.  An active-set Newton
+    iteration (:func:`_fast_support`) handles almost every row; rows it gives up on (near a pole
+    of the chart, or slow) go to the generic :meth:`Surface.support_parameters`.
+
+    Failure rule: a row whose support solve does not converge even alone and cold-started gets
+    the best point of a 12 × 24 grid of its surface (finite, approximate) and is flagged; the
+    envs read the flags with :meth:`take_failures` and end those episodes as singular.
+
+    Args:
+        objects: the bodies the rows may hold (e.g. an :class:`ObjectSet`'s ``objects``).
+        assignment: which object each row holds, int [B].
+    """
+
+    azimuth_elevation_chart = True
+    is_convex = True
+
+    def __init__(self, objects: Sequence[RollingObject], assignment):
+        if len(objects) == 0:
+            raise InvalidInputError("ShapeBatch: needs at least one object")
+        self.objects = tuple(objects)
+        self._axes = np.array([o.semi_axes or (1.0, 1.0, 1.0) for o in self.objects])
+        self._closed = np.array([o.semi_axes is not None for o in self.objects])
+        self._sym = np.array([o.centrally_symmetric for o in self.objects])
+        self._degree = np.array([round(np.sqrt(o.coefficients.shape[0])) - 1
+                                 for o in self.objects])
+        self._degree[self._closed] = -1
+        self._F = {
+            N: np.stack([_pad(o.coefficients, N) if d == N else np.zeros(n_coefficients(N))
+                         for o, d in zip(self.objects, self._degree, strict=True)])
+            for N in set(self._degree[~self._closed].tolist())
+        }
+        # Cold-start grids: each harmonic object's surface points at the grid's chart points.
+        self._grid_pts = np.zeros((len(self.objects), _GRID_UV.shape[0], 3))
+        for i in range(len(self.objects)):
+            if not self._closed[i]:
+                N = int(self._degree[i])
+                F = np.broadcast_to(self._F[N][i], (_GRID_UV.shape[0], n_coefficients(N)))
+                self._grid_pts[i] = _RowHarmonics(F, N).point(_GRID_UV)
+        self.centrally_symmetric = bool(self._sym.all())
+        self.name = f"ShapeBatch({len(self.objects)} objects)"
+        a = np.asarray(assignment, dtype=np.int64).reshape(-1)
+        self.size = a.shape[0]
+        self.assignment = np.zeros(self.size, dtype=np.int64)
+        self._slot_n = np.zeros((self.size, 2, 3))
+        self._slot_s = np.zeros((self.size, 2, 3))
+        self._slot_uv = np.zeros((self.size, 2, 2))
+        self._slot_ok = np.zeros((self.size, 2), dtype=bool)
+        self._slot_xy = np.zeros((self.size, 2, 2, 3))  # Gauss-frame x, y at the solution
+        self._slot_inv = np.zeros((self.size, 2, 2, 2))  # (K M)⁻¹ there
+        self._slot_pred = np.zeros((self.size, 2), dtype=bool)  # predictor data present
+        self._failed = np.zeros(self.size, dtype=bool)
+        self.assign(np.arange(self.size), a)
+
+    # -- rows -----------------------------------------------------------------------------------
+    def assign(self, rows, object_index) -> None:
+        """Put object ``object_index[i]`` into row ``rows[i]`` (forgets those rows' warm starts)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        idx = np.asarray(object_index, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self.objects)):
+            raise InvalidInputError(
+                f"ShapeBatch.assign: object indices must be in [0, {len(self.objects)}), "
+                f"got {idx.min()}..{idx.max()}"
+            )
+        self.assignment[rows] = idx
+        self._slot_ok[rows] = False
+        self._slot_pred[rows] = False
+        self._failed[rows] = False
+
+    def subset(self, rows) -> ShapeBatch:
+        """A ShapeBatch of the given rows (with their warm starts), for part of the batch."""
+        out = object.__new__(ShapeBatch)
+        out.__dict__.update(self.__dict__)
+        rows = np.asarray(rows, dtype=np.int64)
+        out.size = rows.shape[0]
+        out.assignment = self.assignment[rows].copy()
+        out._slot_n = self._slot_n[rows].copy()
+        out._slot_s = self._slot_s[rows].copy()
+        out._slot_uv = self._slot_uv[rows].copy()
+        out._slot_ok = self._slot_ok[rows].copy()
+        out._slot_xy = self._slot_xy[rows].copy()
+        out._slot_inv = self._slot_inv[rows].copy()
+        out._slot_pred = self._slot_pred[rows].copy()
+        out._failed = np.zeros(out.size, dtype=bool)
+        return out
+
+    def merge(self, rows, sub: ShapeBatch) -> None:
+        """Take back the warm starts and failure flags of ``sub = self.subset(rows)``."""
+        rows = np.asarray(rows, dtype=np.int64)
+        self._slot_n[rows] = sub._slot_n
+        self._slot_s[rows] = sub._slot_s
+        self._slot_uv[rows] = sub._slot_uv
+        self._slot_ok[rows] = sub._slot_ok
+        self._slot_xy[rows] = sub._slot_xy
+        self._slot_inv[rows] = sub._slot_inv
+        self._slot_pred[rows] = sub._slot_pred
+        self._failed[rows] |= sub._failed
+
+    def take_failures(self) -> np.ndarray:
+        """Rows whose support solve failed since the last call, bool [B] (then cleared)."""
+        out = self._failed.copy()
+        self._failed[:] = False
+        return out
+
+    # -- Surface ----------------------------------------------------------------------------------
+    def jet(self, uv):
+        """Chart jet at uv [B, 2] of each row's ρ (harmonic rows only; see the class doc)."""
+        uv = as_array("uv", uv, (2,))
+        obj = self.assignment
+        if self._closed[obj].any() or len({int(d) for d in self._degree[obj]}) != 1:
+            raise InvalidInputError("ShapeBatch.jet: needs rows that are all harmonic, of one "
+                                    "degree; use each object's surface instead")
+        N = int(self._degree[obj[0]])
+        return _RowHarmonics(self._F[N][obj], N).jet(uv)
+
+    def support_point(self, n, uv0=None) -> np.ndarray:
+        """s_b(n_b) for directions n [B, 3] (row b on body b), body frame, [B, 3]."""
+        n = np.asarray(n, dtype=np.float64)
+        if n.shape != (self.size, 3):
+            raise InvalidInputError(
+                f"ShapeBatch holds {self.size} bodies: support queries must be [{self.size}, 3], "
+                f"got {n.shape}"
+            )
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        obj = self.assignment
+        closed = self._closed[obj]
+        out = np.empty_like(n)
+        if closed.any():
+            a2n = self._axes[obj[closed]] ** 2 * n[closed]
+            out[closed] = a2n / np.sqrt(np.sum(n[closed] * a2n, axis=-1, keepdims=True))
+        harm = np.flatnonzero(~closed)
+        if harm.size:
+            out[harm] = self._harmonic_support(harm, n[harm])
+        return out
+
+    def _harmonic_support(self, rows: np.ndarray, n: np.ndarray) -> np.ndarray:
+        dots = np.einsum("kji,ki->kj", self._slot_n[rows], n)
+        score = np.where(self._slot_ok[rows], dots, -2.0)
+        best = np.argmax(score, axis=1)
+        k = np.arange(rows.shape[0])
+        warm = score[k, best] > 0.5
+        # Slot to write: the matching one when warm, else a free one (0 first), else the best.
+        free = np.where(~self._slot_ok[rows, 0], 0, np.where(~self._slot_ok[rows, 1], 1, best))
+        slot = np.where(warm, best, free)
+        s = np.empty_like(n)
+        same = warm & np.all(self._slot_n[rows, best] == n, axis=1)
+        s[same] = self._slot_s[rows[same], best[same]]
+        # A symmetric row asked for −n of a stored n: s(−n) = −s(n).
+        anti = np.zeros_like(same)
+        sym = self._sym[self.assignment[rows]] & ~same
+        for j in (0, 1):
+            hit = sym & ~anti & self._slot_ok[rows, j] & np.all(self._slot_n[rows, j] == -n, 1)
+            s[hit] = -self._slot_s[rows[hit], j]
+            anti |= hit
+        solve = np.flatnonzero(~(same | anti))
+        if solve.size == 0:
+            return s
+        r, b, ns = rows[solve], best[solve], n[solve]
+        uv0 = self._slot_uv[r, b]
+        cold = ~warm[solve]
+        if cold.any():
+            uv0[cold] = self._cold_start(r[cold], ns[cold])
+        # Predictor: one Newton step from the stored geometry of the slot (no jet needed).
+        pred = np.flatnonzero(~cold & self._slot_pred[r, b])
+        if pred.size:
+            rp, bp = r[pred], b[pred]
+            uv0[pred] = _gauss_step(uv0[pred], self._slot_xy[rp, bp], self._slot_inv[rp, bp],
+                                    self._slot_n[rp, bp], ns[pred])
+        uv = np.empty_like(uv0)
+        pts = np.empty((r.shape[0], 3))
+        xy = np.zeros((r.shape[0], 2, 3))
+        inv = np.zeros((r.shape[0], 2, 2))
+        has = np.zeros(r.shape[0], dtype=bool)
+        degree = self._degree[self.assignment[r]]
+        for N in np.unique(degree):  # one group per harmonic degree in the batch (≤ 2)
+            g = np.flatnonzero(degree == N)
+            surf = _RowHarmonics(self._F[int(N)][self.assignment[r[g]]], int(N))
+            uv[g], has[g], pts[g], xy[g], inv[g] = self._solve(surf, r[g], ns[g], uv0[g])
+        s[solve] = pts
+        w = slot[solve]
+        self._slot_n[r, w] = ns
+        self._slot_s[r, w] = pts
+        self._slot_uv[r, w] = uv
+        self._slot_ok[r, w] = True
+        self._slot_xy[r, w] = xy
+        self._slot_inv[r, w] = inv
+        self._slot_pred[r, w] = has
+        return s
+
+    def _cold_start(self, rows: np.ndarray, n: np.ndarray) -> np.ndarray:
+        pts = self._grid_pts[self.assignment[rows]]  # [k, G, 3]
+        best = np.argmax(np.einsum("kgi,ki->kg", pts, n), axis=1)
+        return _GRID_UV[best]
+
+    def _solve(self, surf: _RowHarmonics, rows, n, uv0):
+        """Support parameters of rows: the fast solve, then the generic one for what it left.
+
+        Returns (α, has_predictor, points, x-y frame, (K M)⁻¹) as :func:`_fast_support`.
+        """
+        uv, ok, pts, xy, inv = _fast_support(surf, n, uv0, _SOLVE_TOL)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            sub = _RowHarmonics(surf.F[bad], surf.degree)
+            uv[bad] = self._generic(sub, rows[bad], n[bad], uv0[bad])
+            pts[bad] = sub.point(uv[bad])
+        return uv, ok, pts, xy, inv
+
+    def _generic(self, surf: _RowHarmonics, rows, n, uv0) -> np.ndarray:
+        """:meth:`Surface.support_parameters` on rows; bisects the rows on a failure."""
+        try:
+            return surf.support_parameters(n, uv0, tol=_SOLVE_TOL, max_iter=40)
+        except (ConvergenceError, NonConvexSurfaceError, SingularConfigurationError):
+            if rows.shape[0] > 1:
+                h = rows.shape[0] // 2
+                return np.concatenate([
+                    self._generic(_RowHarmonics(surf.F[:h], surf.degree), rows[:h], n[:h],
+                                  uv0[:h]),
+                    self._generic(_RowHarmonics(surf.F[h:], surf.degree), rows[h:], n[h:],
+                                  uv0[h:]),
+                ])
+        # A single row that failed: retry cold with more iterations, else fall back to the grid.
+        cold = self._cold_start(rows, n)
+        try:
+            return surf.support_parameters(n, cold, tol=_SOLVE_TOL, max_iter=100)
+        except (ConvergenceError, NonConvexSurfaceError, SingularConfigurationError):
+            self._failed[rows] = True
+            return cold

@@ -1,0 +1,439 @@
+"""Physics backends of the rolling envs: one interface, the analytic plates model behind it.
+
+Notation (DESIGN §2, §3.2; world frame z up, the lower plate is the plane z = 0):
+
+- Object pose (R, o): body-to-world rotation [B, 3, 3] and the world position of the body
+  origin [B, 3]; quaternions q = (w, x, y, z).
+- Upper plate p_top = (x, y, g): the centre of its contact face, g the gap (m).
+- Contacts c_top (upper plate), c_bot (lower plate), world [B, 3]; d = c_top − c_bot.
+- Plate velocity v = (v_x, v_y) of the upper plate (m/s); the lower plate is fixed.
+- Wrench (F, M) on the upper plate: F the force the object applies to it (N), M the torque
+  about p_top (N·m), world axes (the convention of :mod:`rollrl.sensing.ft_sensor`).
+
+The task (:mod:`rollrl.envs.core`) talks to physics only through :class:`GripperPhysics`, a
+batched interface of B envs; any backend that implements it runs the same task, observation and
+reward.  :class:`AnalyticPhysics` is the analytic one: the closed-form plate–ball for a single
+sphere, otherwise ``Plates(ShapeBatch)`` (DESIGN §3.2) with every env's own object, integrated
+by the kinematics' CF4 Lie-group integrator.  :class:`MuJoCoPhysics` implements the same
+interface over one :class:`~rollrl.envs.mujoco_gripper.MuJoCoGripper` per env (full rigid-body
+physics with soft contacts and a simulated F/T sensor), so ``PlateRollMuJoCo-v0`` is the same
+task, observation and reward as ``PlateRoll-v0`` on another physics.
+
+Singularity rule (documented for every backend): an env whose contact axis lies within
+``singular_ratio`` of the plate plane (d_z < singular_ratio·|d|, where ġ and ω blow up as
+d_z → 0), whose support solve failed, or whose state became non-finite is flagged
+:meth:`GripperPhysics.singular`; its state is held at the last good one (never NaN) and it is
+not moved again until it is reset.  The envs end such episodes (terminated, ``info["singular"]``).
+The analytic backend checks d_z/|d| at every stage of its integrator and at the end of every
+substep, so it sees the rule broken wherever the trajectory is sampled; a passage through the
+singular band between two samples (a near-flat body turned over within one substep) is not
+seen.  The object sets keep away from that by their admission rule (well convex bodies, aspect
+≤ 3:1, whose d_z/|d| stays far above the threshold); for custom bodies raise ``substeps``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from rollrl._validation import positive
+from rollrl.envs.objects import RollingObject, ShapeBatch
+from rollrl.errors import InvalidInputError, SingularConfigurationError
+from rollrl.geometry.so3 import cross, matrix_to_quat
+from rollrl.kinematics.plates import PlateBall, Plates
+from rollrl.sensing.ft_sensor import squeeze_force
+
+__all__ = ["AnalyticPhysics", "GripperPhysics", "MuJoCoPhysics"]
+
+
+@runtime_checkable
+class GripperPhysics(Protocol):
+    """Batched physics of the two-plate gripper holding one object per env.
+
+    All arrays are batched over the B envs on the first axis and describe the *current* state
+    (after the last :meth:`reset` or :meth:`step`).
+
+    Attributes:
+        num_envs: B.
+        objects: the bodies an env may hold; :meth:`reset` picks them by index.
+        object_index: the object each env holds now, int [B].
+        grasp_force: f_g, the grasp's normal force (N).
+    """
+
+    num_envs: int
+    objects: Sequence[RollingObject]
+    object_index: np.ndarray
+    grasp_force: float
+
+    def reset(
+        self, rows: np.ndarray, orientation: np.ndarray, position_xy: np.ndarray,
+        objects: np.ndarray,
+    ) -> None:
+        """Place object ``objects[i]`` (index) in env ``rows[i]`` touching both plates.
+
+        Args:
+            rows: env indices, int [k].
+            orientation: q = (w, x, y, z), [k, 4].
+            position_xy: (x, y) of the lower contact, [k, 2] (m).
+            objects: indices into :attr:`objects`, int [k].
+        """
+        ...
+
+    def step(self, plate_velocity: np.ndarray, dt: float) -> None:
+        """Move the upper plates at v [B, 2] (m/s) for dt seconds (singular envs stay put)."""
+        ...
+
+    def rotation(self) -> np.ndarray:
+        """R, [B, 3, 3]."""
+        ...
+
+    def orientation(self) -> np.ndarray:
+        """Orientations q = (w, x, y, z), w ≥ 0, [B, 4]."""
+        ...
+
+    def position(self) -> np.ndarray:
+        """o, [B, 3] (m)."""
+        ...
+
+    def plate_position(self) -> np.ndarray:
+        """p_top = (x, y, g), [B, 3] (m)."""
+        ...
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(c_top, c_bot), each [B, 3] (m)."""
+        ...
+
+    def wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """(F [B, 3] (N), M [B, 3] (N·m)) on the upper plate, M about p_top."""
+        ...
+
+    def singular(self) -> np.ndarray:
+        """Envs flagged by the singularity rule since their last reset, bool [B]."""
+        ...
+
+    def state(self) -> np.ndarray:
+        """States in the layout of :class:`~rollrl.kinematics.plates.Plates`, [B, 17]."""
+        ...
+
+
+class AnalyticPhysics:
+    """The analytic backend: rolling without slip or spin (DESIGN §3.2), B envs as arrays.
+
+    Args:
+        num_envs: B.
+        objects: the bodies envs may hold.  A single sphere uses the closed-form
+            :class:`~rollrl.kinematics.plates.PlateBall`; anything else
+            ``Plates(ShapeBatch(objects, ...))``.
+        grasp_force: f_g, the normal force of the grasp (N), for :meth:`wrench`.
+        substeps: integrator steps per :meth:`step` (the plates model's CF4; the plate–ball is
+            exact in one).
+        singular_ratio: the singularity rule's threshold on d_z/|d| (module doc).
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        objects: Sequence[RollingObject],
+        grasp_force: float = 5.0,
+        substeps: int = 1,
+        singular_ratio: float = 0.05,
+    ):
+        if int(num_envs) < 1:
+            raise InvalidInputError(f"num_envs must be ≥ 1, got {num_envs}")
+        if int(substeps) < 1:
+            raise InvalidInputError(f"substeps must be ≥ 1, got {substeps}")
+        if not 0.0 < singular_ratio < 1.0:
+            raise InvalidInputError(f"singular_ratio must be in (0, 1), got {singular_ratio}")
+        self.num_envs = int(num_envs)
+        self.objects = tuple(objects)
+        self.grasp_force = positive("grasp_force", grasp_force)
+        self.substeps = int(substeps)
+        self.singular_ratio = float(singular_ratio)
+        B = self.num_envs
+        ball = len(self.objects) == 1 and self.objects[0].family == "sphere"
+        if ball:
+            self.shapes = None
+            self.system = PlateBall(self.objects[0].semi_axes[0])
+        else:
+            self.shapes = ShapeBatch(self.objects, np.zeros(B, dtype=np.int64))
+            # The model raises inside a step when a stage state breaks the rule (bisected).
+            self.system = Plates(self.shapes, min_gap_ratio=self.singular_ratio)
+        self.object_index = np.zeros(B, dtype=np.int64)
+        self.x = self.system.initial_state(batch=B) if ball else self._initial(
+            np.arange(B), np.tile([1.0, 0, 0, 0], (B, 1)), np.zeros((B, 2))
+        )
+        self._flag = np.zeros(B, dtype=bool)
+        self._c_top, self._c_bot = self._contacts(self.x)
+
+    # -- construction of states -------------------------------------------------------------------
+    def _initial(self, rows, q, xy) -> np.ndarray:
+        if self.shapes is None:
+            return self.system.initial_state(q, xy)
+        sub = self.shapes.subset(rows)
+        return Plates(sub, min_gap_ratio=self.singular_ratio).initial_state(q, xy)
+
+    def _contacts(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.shapes is None:  # the sphere: contacts straight below and above the centre
+            r = self.system.radius
+            o = x[:, 9:12]
+            return o + np.array([0.0, 0.0, r]), o - np.array([0.0, 0.0, r])
+        return self.system.contacts(x)
+
+    # -- GripperPhysics ---------------------------------------------------------------------------
+    def reset(self, rows, orientation, position_xy, objects) -> None:
+        """Place objects in envs ``rows`` (see :class:`GripperPhysics`); clears their flags."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size == 0:
+            return
+        objects = np.asarray(objects, dtype=np.int64)
+        if objects.min() < 0 or objects.max() >= len(self.objects):
+            raise InvalidInputError(
+                f"object index must be in [0, {len(self.objects)}), got {objects.tolist()}"
+            )
+        self.object_index[rows] = objects
+        if self.shapes is not None:
+            self.shapes.assign(rows, objects)
+        self.x[rows] = self._initial(rows, orientation, position_xy)
+        self._flag[rows] = False
+        if self.shapes is None:
+            c_top, c_bot = self._contacts(self.x[rows])
+        else:
+            c_top, c_bot = self.system.contacts(self.x)  # warm starts for the whole batch
+            c_top, c_bot = c_top[rows], c_bot[rows]
+        self._c_top[rows], self._c_bot[rows] = c_top, c_bot
+        self._check(rows)
+
+    def step(self, plate_velocity, dt: float) -> None:
+        """Advance every unflagged env by dt under v [B, 2] (m/s); flag by the singularity rule.
+
+        The plates model takes ``substeps`` CF4 steps of dt/substeps; the rule is checked at
+        the end of each and, through the model's own check (``min_gap_ratio`` =
+        ``singular_ratio``), at every integrator stage.
+        """
+        u = np.asarray(plate_velocity, dtype=np.float64)
+        if self.shapes is None:
+            self.x = self.system.step(self.x, u, dt, validate=False)
+            self._c_top, self._c_bot = self._contacts(self.x)
+            return
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            live = np.flatnonzero(~self._flag)
+            if live.size == self.num_envs:
+                x_new = self._step_rows(None, self.x, u, h)
+            else:
+                x_new = self.x.copy()
+                if live.size:
+                    x_new[live] = self._step_rows(live, self.x[live], u[live], h)
+            bad = ~np.all(np.isfinite(x_new), axis=1)
+            x_new[bad] = self.x[bad]
+            self._flag |= bad
+            # Rows flagged now keep their last good state (never a state past the rule).
+            c_top, c_bot = self.system.contacts(x_new)
+            self._flag |= self.shapes.take_failures()
+            d = c_top - c_bot
+            near = d[:, 2] < self.singular_ratio * np.linalg.norm(d, axis=1)
+            fresh = near & ~self._flag
+            self._flag |= near
+            x_new[fresh] = self.x[fresh]
+            self.x = x_new
+            if fresh.any():  # their contacts at the held state
+                c_top, c_bot = self.system.contacts(self.x)
+            self._c_top, self._c_bot = c_top, c_bot
+
+    def _step_rows(self, rows, x, u, dt) -> np.ndarray:
+        """One CF4 step of rows (None: all); bisect the rows when the model raises singular."""
+        if rows is None:
+            system = self.system
+        else:
+            system = Plates(self.shapes.subset(rows), min_gap_ratio=self.singular_ratio)
+        try:
+            out = system.step(x, u, dt, 1, validate=False)
+        except SingularConfigurationError:
+            rows = np.arange(self.num_envs) if rows is None else rows
+            if x.shape[0] == 1:
+                self._flag[rows] = True
+                return x.copy()
+            h = x.shape[0] // 2
+            return np.concatenate([
+                self._step_rows(rows[:h], x[:h], u[:h], dt),
+                self._step_rows(rows[h:], x[h:], u[h:], dt),
+            ])
+        if rows is not None:
+            self.shapes.merge(rows, system.surface)
+        return out
+
+    def _check(self, rows) -> None:
+        d = self._c_top[rows] - self._c_bot[rows]
+        near = d[:, 2] < self.singular_ratio * np.linalg.norm(d, axis=1)
+        self._flag[rows] |= near
+
+    def rotation(self) -> np.ndarray:
+        """R, [B, 3, 3] (a copy)."""
+        return self.x[:, :9].reshape(-1, 3, 3).copy()
+
+    def orientation(self) -> np.ndarray:
+        """Orientations q = (w, x, y, z), w ≥ 0, [B, 4]."""
+        return matrix_to_quat(self.x[:, :9].reshape(-1, 3, 3))
+
+    def position(self) -> np.ndarray:
+        """o, [B, 3] (m)."""
+        return self.x[:, 9:12].copy()
+
+    def plate_position(self) -> np.ndarray:
+        """p_top = (x, y, g), [B, 3] (m)."""
+        return self.x[:, 12:15].copy()
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(c_top, c_bot), [B, 3] each (m)."""
+        return self._c_top.copy(), self._c_bot.copy()
+
+    def wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """Quasi-static squeeze wrench: F = f_g d/d_z, M = (c_top − p_top) × F."""
+        F = squeeze_force(self._c_top, self._c_bot, self.grasp_force)
+        return F, cross(self._c_top - self.x[:, 12:15], F)
+
+    def singular(self) -> np.ndarray:
+        """Envs flagged by the singularity rule since their reset, bool [B]."""
+        return self._flag.copy()
+
+    def state(self) -> np.ndarray:
+        """States in the Plates layout, [B, 17] (a copy)."""
+        return self.x.copy()
+
+
+class MuJoCoPhysics:
+    """The MuJoCo backend: one :class:`~rollrl.envs.mujoco_gripper.MuJoCoGripper` per sub-env.
+
+    MuJoCo simulates one gripper per model, so this backend steps its sub-envs in a Python loop
+    (it is for evaluating policies and checking the analytic model, not for 10⁵ steps/s).  A
+    sub-env builds a model for each object it is given and keeps it for later episodes.
+
+    Singularity rule, as for every backend: d_z/|d| of MuJoCo's contact points below
+    ``singular_ratio``, a lost contact, or a diverged simulation flags the sub-env; it is held
+    (not stepped) until its next reset.
+
+    Args:
+        num_envs: B.
+        objects: the bodies envs may hold (their true surfaces become MuJoCo geoms or meshes).
+        grasp_force: f_g, N.
+        timestep: MuJoCo's time step (s); the env's dt must be a whole multiple of it.
+        config: :class:`~rollrl.envs.mujoco_gripper.MuJoCoGripperConfig`, or None.
+        singular_ratio: the rule's threshold on d_z/|d|.
+    """
+
+    def __init__(self, num_envs: int, objects: Sequence[RollingObject], grasp_force: float = 5.0,
+                 timestep: float = 1e-3, config=None, singular_ratio: float = 0.05):
+        if int(num_envs) < 1:
+            raise InvalidInputError(f"num_envs must be ≥ 1, got {num_envs}")
+        if not 0.0 < singular_ratio < 1.0:
+            raise InvalidInputError(f"singular_ratio must be in (0, 1), got {singular_ratio}")
+        self.num_envs = B = int(num_envs)
+        self.objects = tuple(objects)
+        self.grasp_force = positive("grasp_force", grasp_force)
+        self.timestep = positive("timestep", timestep)
+        self.config = config
+        self.singular_ratio = float(singular_ratio)
+        self.object_index = np.zeros(B, dtype=np.int64)
+        self._sims: list[dict] = [{} for _ in range(B)]
+        self._flag = np.zeros(B, dtype=bool)
+        self._x = np.zeros((B, 17))
+        self._x[:, :9] = np.eye(3).ravel()
+        self._c_top = np.zeros((B, 3))
+        self._c_bot = np.zeros((B, 3))
+        self._F = np.zeros((B, 3))
+        self._M = np.zeros((B, 3))
+
+    def _sim(self, row: int, obj: int):
+        from rollrl.envs.mujoco_gripper import MuJoCoGripper
+
+        sims = self._sims[row]
+        if obj not in sims:
+            sims[obj] = MuJoCoGripper(self.objects[obj].surface, self.grasp_force, self.timestep,
+                                      self.config)
+        return sims[obj]
+
+    def _read(self, row: int) -> None:
+        """Copy sub-env ``row``'s readouts; flag it on a lost contact or the d_z/|d| rule.
+
+        A lost contact keeps the last contact points (MuJoCo reports none), so every readout
+        stays finite.
+        """
+        sim = self._sim(row, int(self.object_index[row]))
+        self._x[row] = sim.state()
+        wrench = sim.wrench()
+        self._F[row], self._M[row] = wrench.force, wrench.torque
+        contacts = sim.contacts()
+        c_top, c_bot = contacts.upper.point, contacts.lower.point
+        if not (np.all(np.isfinite(c_top)) and np.all(np.isfinite(c_bot))):
+            self._flag[row] = True
+            return
+        d = c_top - c_bot
+        if d[2] < self.singular_ratio * np.linalg.norm(d):
+            self._flag[row] = True
+        self._c_top[row], self._c_bot[row] = c_top, c_bot
+
+    def reset(self, rows, orientation, position_xy, objects) -> None:
+        """Place objects in sub-envs ``rows`` and settle their grasps (see GripperPhysics)."""
+        from rollrl.envs.mujoco_gripper import PhysicsDivergenceError
+
+        objects = np.asarray(objects, dtype=np.int64)
+        for i, r in enumerate(np.asarray(rows, dtype=np.int64).tolist()):
+            if not 0 <= objects[i] < len(self.objects):
+                raise InvalidInputError(
+                    f"object index must be in [0, {len(self.objects)}), got {objects[i]}"
+                )
+            self.object_index[r] = objects[i]
+            self._flag[r] = False
+            try:
+                self._sim(r, int(objects[i])).reset(orientation[i], position_xy[i])
+            except PhysicsDivergenceError:
+                self._flag[r] = True
+                continue
+            self._read(r)
+
+    def step(self, plate_velocity, dt: float) -> None:
+        """Move every unflagged sub-env's upper plate at v [B, 2] (m/s) for dt seconds."""
+        from rollrl.envs.mujoco_gripper import PhysicsDivergenceError
+
+        v = np.asarray(plate_velocity, dtype=np.float64)
+        for r in np.flatnonzero(~self._flag).tolist():
+            try:
+                self._sim(r, int(self.object_index[r])).step(v[r], dt)
+            except PhysicsDivergenceError:
+                self._flag[r] = True
+                continue
+            self._read(r)
+
+    def rotation(self) -> np.ndarray:
+        """R, [B, 3, 3]."""
+        return self._x[:, :9].reshape(-1, 3, 3).copy()
+
+    def orientation(self) -> np.ndarray:
+        """Orientations q = (w, x, y, z), w ≥ 0, [B, 4]."""
+        return matrix_to_quat(self._x[:, :9].reshape(-1, 3, 3))
+
+    def position(self) -> np.ndarray:
+        """o, [B, 3] (m)."""
+        return self._x[:, 9:12].copy()
+
+    def plate_position(self) -> np.ndarray:
+        """p_top = (x, y, g), [B, 3] (m); g is MuJoCo's face-to-face gap."""
+        return self._x[:, 12:15].copy()
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's (c_top, c_bot), [B, 3] each (m)."""
+        return self._c_top.copy(), self._c_bot.copy()
+
+    def wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """The simulated F/T reading: force on the upper plate and torque about its face centre."""
+        return self._F.copy(), self._M.copy()
+
+    def singular(self) -> np.ndarray:
+        """Sub-envs flagged by the rule since their reset, bool [B]."""
+        return self._flag.copy()
+
+    def state(self) -> np.ndarray:
+        """States in the Plates layout, [B, 17]."""
+        return self._x.copy()

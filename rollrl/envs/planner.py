@@ -1,0 +1,218 @@
+"""Planners inside the rolling envs: a baseline policy and a source of actions for learning.
+
+Notation (DESIGN §3.8; :mod:`rollrl.planning`): x the plates state [17] (R, o, p_top, p_bot),
+x̂ the env's *estimated* state (the truth for the plate–ball and privileged envs; the sensing
+estimate otherwise), u the planned plate velocity (m/s), a = u/max_speed the env action.
+
+Two ways to run the planner through the same loop as an agent:
+
+1. :func:`planner_policy` (single envs): an object with SB3's ``predict(observation, state,
+   episode_start, deterministic)`` that plans from ``env.unwrapped.estimated_state()`` towards
+   ``env.unwrapped.planner_goal()`` at every episode start, with the model
+   ``env.unwrapped.planner_model()``, and re-plans from the estimated state as it goes
+   (:class:`~rollrl.planning.policy.PlannerPolicy`).  Evaluate it like any agent.
+2. ``planner="continuation"`` (or ``"shooting"``, or a dict of :class:`PlannerConfig` fields;
+   an env argument, single and vector envs): the env runs one planner
+   per sub-env and reports its next action in ``info["planner_action"]`` and at the end of the
+   observation (expert actions for imitation); with ``residual=True`` the executed action is
+   clip(planner action + agent action, −1, 1) (residual learning: a zero action follows the
+   planner).  This is Python work per sub-env and per step (a plan takes tens of ms): meant
+   for evaluation, demonstrations and residual agents, not for the 10⁵ steps/s path.  Off
+   (the default), it costs nothing.
+
+The plan runs on the control grid of the env (n_steps = ``horizon_steps`` intervals of dt), so
+what the endpoint map integrates is what the env executes; planned speeds above max_speed are
+clipped by the env (a longer horizon lowers them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollrl.errors import InvalidInputError
+from rollrl.planning import (
+    ContinuationConfig,
+    ContinuationPlanner,
+    EndpointMap,
+    FourierBasis,
+    PlannerPolicy,
+    ShootingPlanner,
+)
+
+__all__ = ["METHODS", "EnvPlannerPolicy", "InEnvPlanner", "PlannerConfig", "planner_policy"]
+
+
+METHODS = ("continuation", "shooting")
+"""Planners the envs can run: the continuation planner (DESIGN §3.8) and the shooting baseline."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the in-env planner."""
+
+    method: str = "continuation"
+    """"continuation" (:class:`~rollrl.planning.ContinuationPlanner`) or "shooting"
+    (:class:`~rollrl.planning.ShootingPlanner`, the least-squares baseline)."""
+    mode: str = "replan"
+    """"replan" (from the estimated state every ``replan_every`` steps) or "open_loop"."""
+    horizon_steps: int = 20
+    """Control intervals of a plan (of the env's dt each)."""
+    harmonics: int = 2
+    """Fourier harmonics K per input (2K + 1 coefficients each)."""
+    replan_every: int = 5
+    """Steps between re-plans in "replan" mode."""
+    tol: float | None = None
+    """Planner tolerance on |r| (rad); None: a tenth of the env's success threshold."""
+    seed: int = 0
+    """Seed of the planner's random initial guess and perturbations."""
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InvalidInputError(f"planner method must be one of {METHODS}, got "
+                                    f"{self.method!r}")
+        if self.mode not in ("replan", "open_loop"):
+            raise InvalidInputError(f"planner mode must be 'replan' or 'open_loop', got "
+                                    f"{self.mode!r}")
+        for name in ("horizon_steps", "replan_every"):
+            if int(getattr(self, name)) < 1:
+                raise InvalidInputError(f"planner {name} must be ≥ 1, got {getattr(self, name)}")
+        if int(self.harmonics) < 0:
+            raise InvalidInputError(f"planner harmonics must be ≥ 0, got {self.harmonics}")
+        if self.tol is not None and not self.tol > 0:
+            raise InvalidInputError(f"planner tol must be > 0, got {self.tol}")
+
+    @classmethod
+    def from_value(cls, value) -> PlannerConfig | None:
+        """None (no planner), a method name (defaults), a mapping of fields, or a config."""
+        if value is None or isinstance(value, cls):
+            return value
+        if isinstance(value, str) and value in METHODS:
+            return cls(method=value)
+        if isinstance(value, dict):
+            known = set(cls.__dataclass_fields__)
+            unknown = sorted(set(value) - known)
+            if unknown:
+                raise InvalidInputError(f"planner: unknown setting(s) {unknown}; valid: "
+                                        f"{sorted(known)}")
+            return cls(**value)
+        raise InvalidInputError(
+            f"planner must be None, one of {METHODS}, a dict or a PlannerConfig, got {value!r}"
+        )
+
+
+def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
+                  tol: float) -> PlannerPolicy:
+    basis = FourierBasis(model.n_inputs, config.harmonics, horizon=config.horizon_steps * dt)
+    emap = EndpointMap(model, basis, n_steps=config.horizon_steps)
+    if config.method == "shooting":
+        planner = ShootingPlanner(emap, tol=tol, control_scale=0.5 * max_speed, seed=config.seed)
+    else:
+        planner = ContinuationPlanner(
+            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed), seed=config.seed
+        )
+    # Re-plans shrink the horizon towards the first plan's end; a shortest horizon of
+    # replan_every steps lets the last plan run to its end (a longer one would restart the
+    # horizon every time and never let a plan finish).
+    return PlannerPolicy(planner, mode=config.mode, replan_every=config.replan_every,
+                         max_speed=max_speed,
+                         min_steps=min(config.replan_every, config.horizon_steps))
+
+
+class InEnvPlanner:
+    """One continuation planner per sub-env, planned at resets, queried after every step.
+
+    Args:
+        config: the planner settings.
+        num_envs: B.
+        dt: the env's control period (s).
+        max_speed: the env's action scale (m/s).
+        success_threshold: the env's success threshold (rad), for the default tolerance.
+    """
+
+    def __init__(self, config: PlannerConfig, num_envs: int, dt: float, max_speed: float,
+                 success_threshold: float):
+        self.config = config
+        self.dt = dt
+        self.max_speed = max_speed
+        self.tol = config.tol if config.tol is not None else 0.1 * success_threshold
+        self.policies: list[PlannerPolicy | None] = [None] * num_envs
+        self.action = np.zeros((num_envs, 2))
+
+    def reset(self, rows, states: np.ndarray, goals: list, models: list) -> None:
+        """Plan for the sub-envs ``rows`` from states [k, 17] to their goals with their models."""
+        for i, r in enumerate(np.asarray(rows).tolist()):
+            policy = _build_policy(models[i], self.config, self.dt, self.max_speed, self.tol)
+            policy.reset(states[i], goals[i])
+            self.policies[r] = policy
+        self.action[rows] = 0.0
+
+    def act(self, rows, states: np.ndarray) -> np.ndarray:
+        """The planners' next actions for sub-envs ``rows`` at states [k, 17], [k, 2] in [−1, 1]."""
+        out = np.zeros((len(rows), 2))
+        for i, r in enumerate(np.asarray(rows).tolist()):
+            policy = self.policies[r]
+            if policy is not None:
+                out[i] = np.clip(policy.predict(states[i])[0][:2], -1.0, 1.0)
+        self.action[rows] = out
+        return out
+
+    def __getstate__(self):
+        # Plans hold closures that do not pickle; an unpickled env re-plans at its next reset.
+        state = self.__dict__.copy()
+        state["policies"] = [None] * len(self.policies)
+        return state
+
+
+class EnvPlannerPolicy:
+    """The continuation planner as a policy for one env (see :func:`planner_policy`).
+
+    Args:
+        env: a rolling env (wrappers are looked through with ``env.unwrapped``).
+        config: planner settings.
+    """
+
+    def __init__(self, env, config: PlannerConfig | None = None):
+        self.env = env
+        self.config = config or PlannerConfig()
+        self.policy: PlannerPolicy | None = None
+        self._episode = None
+
+    def reset(self) -> None:
+        """Plan from the env's current estimated state (called at every new episode)."""
+        core = self.env.unwrapped
+        self.policy = _build_policy(
+            core.planner_model(), self.config, core.task.dt, core.task.max_speed,
+            self.config.tol if self.config.tol is not None else 0.1 * core.task.success_threshold,
+        )
+        self.policy.reset(core.estimated_state(), core.planner_goal())
+        self._episode = core.episode_id
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """The planner's action for the env's current episode; (action [2], state) like SB3."""
+        core = self.env.unwrapped
+        if self.policy is None or core.episode_id != self._episode:
+            self.reset()
+        action, _ = self.policy.predict(core.estimated_state())
+        return np.clip(np.asarray(action[:2], dtype=np.float32), -1.0, 1.0), state
+
+
+def planner_policy(env, **settings) -> EnvPlannerPolicy:
+    """A planner as a policy with ``predict`` for a single rolling env.
+
+    Args:
+        env: an env made by ``gymnasium.make("rollrl/PlateBall-v0")`` or PlateRoll.
+        **settings: :class:`PlannerConfig` fields (method, mode, horizon_steps, harmonics,
+            replan_every, tol, seed); unknown names raise.
+
+    Example:
+        >>> import gymnasium as gym, rollrl
+        >>> env = gym.make("rollrl/PlateBall-v0", goal_max_angle=1.0)
+        >>> policy = planner_policy(env)
+        >>> obs, info = env.reset(seed=0)
+        >>> action, _ = policy.predict(obs)
+        >>> action.shape
+        (2,)
+    """
+    return EnvPlannerPolicy(env, PlannerConfig.from_value(dict(settings)))

@@ -1,0 +1,155 @@
+"""``rollrl/PlateBall-v0``: reorient a sphere rolled between two parallel plates.
+
+Notation: as :mod:`rollrl.envs.task` and :mod:`rollrl.envs.physics` (DESIGN §3.2): a sphere of
+radius r between the plates rolls without slip or spin, ω = (−v_y, v_x, 0)/(2r), and its centre
+moves at v/2 under an upper-plate velocity v.
+"""
+
+from __future__ import annotations
+
+from rollrl._validation import positive
+from rollrl.envs.base import RollingEnv
+from rollrl.envs.core import RollingCore
+from rollrl.envs.objects import RollingObject
+from rollrl.envs.physics import AnalyticPhysics
+from rollrl.envs.planner import PlannerConfig
+from rollrl.envs.task import RewardWeights, TaskConfig
+from rollrl.geometry import Sphere, StarSurface
+
+__all__ = ["PlateBallEnv"]
+
+
+class PlateBallEnv(RollingEnv):
+    """Roll a sphere between two plates to a goal orientation.
+
+    ## Description
+
+    A sphere of radius r lies between two horizontal plates: the lower plate is fixed, the upper
+    one presses on the ball and moves in its plane.  Rolling without slip or spin turns the ball
+    by ω = (−v_y, v_x, 0)/(2r) for an upper-plate velocity v (DESIGN §3.2), so two inputs reach
+    every orientation only through non-commuting plate motions (Lie brackets): straight strokes
+    tilt the ball, loops turn it about the vertical.  The task is to reach a goal orientation
+    (optionally with the lower contact at a goal position).
+
+    ## Action space
+
+    `Box(-1, 1, (2,), float32)`; the upper plate moves at v = a·max_speed for dt seconds.
+
+    | index | action | min | max | unit |
+    |---|---|---|---|---|
+    | 0 | a_x: upper-plate velocity v_x / max_speed | −1 | 1 | – (× max_speed m/s) |
+    | 1 | a_y: upper-plate velocity v_y / max_speed | −1 | 1 | – (× max_speed m/s) |
+
+    Rule for bad actions: entries outside [−1, 1] are clipped; a wrong shape or a NaN/inf entry
+    raises :class:`~rollrl.errors.InvalidInputError` naming ``action``.
+
+    ## Observation space
+
+    `Box(low, high, (7 + 1 [+ 2] [+ 2],), float32)`: what the gripper knows.  The orientation
+    of a known sphere follows from the commanded plate motion by dead reckoning, which is exact
+    under rolling without slip; the error is expressed in the world (plate) frame, where the
+    actions act.  E = R_g Rᵀ is the rotation still to go (R the orientation, R_g the goal).
+
+    | index | field | meaning | min | max | unit |
+    |---|---|---|---|---|---|
+    | 0–2 | `orientation_error` | e = log(E): world-frame rotation vector | −π | π | rad |
+    | 3–6 | `orientation_error_quat` | E as (w, x, y, z), w ≥ 0 | −1 | 1 | – |
+    | 7 | `time_left` | 1 − t/max_steps | 0 | 1 | – |
+    | 8–9 | `position_error` | (p_g − p)/ℓ, lower contact to goal ¹ | −10 | 10 | ℓ |
+    | last 2 | `planner_action` | the in-env planner's next action ² | −1 | 1 | – |
+
+    ¹ only with ``position_goal``; ² only with ``planner``.  Entries are clipped into the
+    bounds (only the length-normalized ones can reach them).
+
+    ## Rewards
+
+    r = w_progress·(θ_prev − θ) + w_position·(δ_prev − δ)/ℓ − w_action·|a|² + w_success·[success]
+    − w_singular·[singular], with θ = |e| (rad) and δ = |p_g − p| (m); the weights are the
+    ``reward`` argument (:class:`~rollrl.envs.task.RewardWeights`: 10, 10, 0.01, 10, 1 by
+    default; the position term only with a position goal).  Each term is in ``info`` as
+    ``reward_progress``, ``reward_position``, ``reward_action``, ``reward_success``,
+    ``reward_singular``; they sum to the reward.  The sphere never meets the singularity rule.
+
+    ## Starting state
+
+    Orientation uniform on SO(3) (Haar), lower contact at the origin.  Goal orientation uniform
+    on SO(3), or within ``goal_max_angle`` of the start (uniform axis, angle uniform in
+    [0, goal_max_angle]); goal position uniform in the disc of radius ``goal_position_radius``
+    about the start.  ``reset(options=...)`` overrides: `initial_orientation`,
+    `goal_orientation` (quaternions (w, x, y, z)), `initial_position`, `goal_position`
+    ((x, y) in m); an unknown key or a bad value raises an error naming it.
+
+    ## Episode end
+
+    Terminated on success, θ < ``success_threshold`` (and δ < ``position_threshold`` with a
+    position goal).  Truncated after ``max_steps`` steps (a time limit: bootstrap on it).
+
+    ## Info
+
+    `orientation`, `goal_orientation` (ground truth (w, x, y, z)), `orientation_error` (θ,
+    rad), `is_success`, `plate_travel` (cumulative upper-plate path, m), `object_position`
+    (centre, m), `contact_position` (lower contact (x, y), m), `steps`, `singular`, the reward
+    terms, and `goal_position`, `position_error` (m) with a position goal, `planner_action`
+    with a planner.
+
+    ## Arguments
+
+    | argument | default | meaning |
+    |---|---|---|
+    | `radius` | 0.03 | r, m |
+    | `dt` | 0.15 | control period, s |
+    | `max_speed` | 0.1 | plate speed of a unit action, m/s |
+    | `max_steps` | 80 | time limit, steps |
+    | `success_threshold` | 0.1 | rad |
+    | `goal_max_angle` | None | rad; None: goals uniform on SO(3) |
+    | `position_goal` | False | also ask for a lower-contact position |
+    | `position_threshold` | 0.005 | m |
+    | `goal_position_radius` | 0.03 | m |
+    | `length_scale` | None | ℓ, m; None: the radius |
+    | `reward` | None | :class:`RewardWeights` or a dict of its fields |
+    | `planner` | None | "continuation", "shooting", a ``PlannerConfig`` or a dict of its fields |
+    | `residual` | False | execute clip(planner action + action) |
+    | `render_mode` | None | no render modes (use `rollrl.viz`) |
+
+    ## Version history
+
+    - v0: first version (analytic plate–ball kinematics, world-frame orientation error).
+    """
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        super().__init__(self.build_core(1, **kwargs), render_mode)
+
+    @staticmethod
+    def build_core(
+        num_envs: int,
+        *,
+        radius: float = 0.03,
+        dt: float = 0.15,
+        max_speed: float = 0.1,
+        max_steps: int = 80,
+        success_threshold: float = 0.1,
+        goal_max_angle: float | None = None,
+        position_goal: bool = False,
+        position_threshold: float = 0.005,
+        goal_position_radius: float = 0.03,
+        length_scale: float | None = None,
+        reward: RewardWeights | dict | None = None,
+        planner: PlannerConfig | dict | str | None = None,
+        residual: bool = False,
+    ) -> RollingCore:
+        """The batched core of ``num_envs`` plate–ball sub-envs (arguments: the class doc)."""
+        r = positive("radius", radius)
+        task = TaskConfig(
+            dt=dt, max_speed=max_speed, max_steps=max_steps, success_threshold=success_threshold,
+            goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
+            position_threshold=position_threshold, goal_position_radius=goal_position_radius,
+            length_scale=r if length_scale is None else length_scale,
+            reward=RewardWeights.from_value(reward),
+        )
+        coef = StarSurface.sphere(r).coefficients.copy()
+        ball = RollingObject(f"sphere(r={r:g})", "sphere", Sphere(r), (r, r, r), coef, r, True)
+        physics = AnalyticPhysics(num_envs, [ball])
+        return RollingCore(
+            task, physics, objects_named=False, privileged=True, sensing=None, shape_degree=None,
+            planner=PlannerConfig.from_value(planner), residual=bool(residual),
+        )

@@ -1,0 +1,243 @@
+"""``rollrl/PlateRoll-v0``: reorient an unknown convex object rolled between two plates.
+
+Notation: as :mod:`rollrl.envs.task`, :mod:`rollrl.envs.physics` and :mod:`rollrl.envs.core`
+(DESIGN §3.2, §3.6, §3.7): the true surface drives the plates model; the gripper sees only its
+plate positions and the F/T sensor on the upper plate, from which it locates the contacts c₁,
+c₂, integrates the pose R̂ and reconstructs ρ as spherical harmonics.
+"""
+
+from __future__ import annotations
+
+from rollrl.envs.base import RollingEnv
+from rollrl.envs.core import RollingCore, SensingConfig
+from rollrl.envs.objects import object_set as _object_set
+from rollrl.envs.physics import AnalyticPhysics, MuJoCoPhysics
+from rollrl.envs.planner import PlannerConfig
+from rollrl.envs.task import RewardWeights, TaskConfig
+from rollrl.errors import InvalidInputError
+
+__all__ = ["PlateRollEnv", "PlateRollMuJoCoEnv"]
+
+PHYSICS = ("analytic", "mujoco")
+"""Physics backends of PlateRoll (:mod:`rollrl.envs.physics`)."""
+
+
+def _noise(value):
+    from rollrl.sensing import SensorNoise
+
+    if value is None or isinstance(value, SensorNoise):
+        return value
+    if isinstance(value, dict):
+        known = set(SensorNoise.__dataclass_fields__)
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise InvalidInputError(f"sensor_noise: unknown field(s) {unknown}; valid: "
+                                    f"{sorted(known)}")
+        return SensorNoise(**value)
+    raise InvalidInputError(f"sensor_noise must be None, a SensorNoise or a dict, got {value!r}")
+
+
+class PlateRollEnv(RollingEnv):
+    """Roll an unknown convex object between two plates to a goal orientation.
+
+    ## Description
+
+    Each episode draws a convex body from an object set (ellipsoids, superellipsoids, smooth
+    random star-shaped bodies; fixed ``train`` and held-out ``test`` splits,
+    :mod:`rollrl.envs.objects`).  Its true shape drives the kinematics of DESIGN §3.2 (rolling
+    without slip or spin; ġ, ω and ȯ depend on the contact geometry, so the same plate motion
+    turns different bodies differently).  The gripper does not know the shape: by default it
+    observes what sensing gives (DESIGN §3.6–3.7) — contacts located by the F/T sensor, the pose
+    integrated from them and from the plate motion, and a streaming spherical-harmonic
+    reconstruction of the body from the contact samples.  ``privileged=True`` replaces these by
+    the ground truth (for ablations).
+
+    ## Action space
+
+    `Box(-1, 1, (2,), float32)`; the upper plate moves at v = a·max_speed for dt seconds.
+
+    | index | action | min | max | unit |
+    |---|---|---|---|---|
+    | 0 | a_x: upper-plate velocity v_x / max_speed | −1 | 1 | – (× max_speed m/s) |
+    | 1 | a_y: upper-plate velocity v_y / max_speed | −1 | 1 | – (× max_speed m/s) |
+
+    Rule for bad actions: entries outside [−1, 1] are clipped; a wrong shape or a NaN/inf entry
+    raises :class:`~rollrl.errors.InvalidInputError` naming ``action``.
+
+    ## Observation space
+
+    `Box(low, high, (12 + p [+ 2] [+ 2],), float32)` with p = (shape_degree + 1)².  R̂ is the
+    estimated rotation since the episode start (integrated from the located contacts and the
+    plate motion; with ``privileged`` the true R R₀ᵀ), ΔR_g = R_g R₀ᵀ the goal rotation the
+    episode asks for (a task input: no absolute body frame exists for an unknown object), and
+    E = ΔR_g R̂ᵀ the world-frame rotation still to go.
+
+    | size | field | meaning | min | max | unit |
+    |---|---|---|---|---|---|
+    | 3 | `orientation_error` | e = log(E), world frame | −π | π | rad |
+    | 4 | `orientation_error_quat` | E as (w, x, y, z), w ≥ 0 | −1 | 1 | – |
+    | 1 | `time_left` | 1 − t/max_steps | 0 | 1 | – |
+    | (2) | `position_error` | (p_g − p)/ℓ, p the located lower contact ¹ | −10 | 10 | ℓ |
+    | 3 | `contact_axis` | (c₁ − c₂)/ℓ located from the F/T reading ³ | −10 | 10 | ℓ |
+    | p | `shape` | f/(ℓ√(4π)), the reconstruction of ρ ³ ⁴ | −10 | 10 | – |
+    | 1 | `coverage` | fraction of the sphere of directions sampled ³ | 0 | 1 | – |
+    | (2) | `planner_action` | the in-env planner's next action ² | −1 | 1 | – |
+
+    In this order.  ¹ only with ``position_goal``; ² only with ``planner``; ³ with
+    ``privileged``: the true contacts, the true body-frame coefficients, and 1; ⁴ in the
+    estimate's frame: world axes at the episode start, origin at the midpoint of the first
+    located contacts.  Entries are clipped into the bounds.
+
+    The reconstruction is refitted every ``shape_every`` steps (λ = ``shape_lambda``); until a
+    fit exists (fewer samples than coefficients) ``shape`` is the sphere of the mean sample
+    radius.  A reading without a located contact keeps the last located contacts.
+
+    ## Rewards
+
+    As `PlateBall-v0`: r = w_progress·(θ_prev − θ) + w_position·(δ_prev − δ)/ℓ − w_action·|a|²
+    + w_success·[success] − w_singular·[singular], on the *true* errors θ and δ; the terms are
+    in ``info`` (``reward_progress``, ``reward_position``, ``reward_action``,
+    ``reward_success``, ``reward_singular``) and sum to the reward.
+
+    ## Starting state
+
+    Object uniform over the chosen set and split, orientation uniform on SO(3), lower contact at
+    the origin; goal orientation uniform on SO(3) or within ``goal_max_angle`` of the start.
+    ``reset(options=...)`` overrides: `initial_orientation`, `goal_orientation` (quaternions
+    (w, x, y, z) of the true body), `initial_position`, `goal_position` ((x, y), m), `object`
+    (index into the set, or its name, e.g. ``"star/test/3"``); an unknown key or a bad value
+    raises an error naming it.
+
+    ## Episode end
+
+    Terminated on success (true θ < ``success_threshold``, and δ < ``position_threshold`` with a
+    position goal) or by the singularity rule: a contact axis within ``singular_ratio`` of the
+    plate plane (d_z < singular_ratio·|d|, where ġ and ω blow up), a support solve that fails,
+    or a non-finite state ends the episode with ``info["singular"] = True`` and the state held
+    (never NaN).  Truncated after ``max_steps`` steps.
+
+    ## Info
+
+    As `PlateBall-v0` (`orientation`, `goal_orientation`, `orientation_error`, `is_success`,
+    `plate_travel`, `object_position`, `contact_position`, `steps`, `singular`, reward terms),
+    plus `object` (index in the set); with sensing `estimated_orientation_error` (rad) and
+    `coverage`.
+
+    ## Arguments
+
+    | argument | default | meaning |
+    |---|---|---|
+    | `object_set` | "mixed" | "ellipsoids", "superellipsoids", "star", "mixed" or "sphere" |
+    | `split` | "train" | "train" or "test" (held out) |
+    | `privileged` | False | observe the ground truth instead of sensing |
+    | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
+    | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
+    | `goal_position_radius`, `reward`, `planner`, `residual` | | as `PlateBall-v0` |
+    | `max_steps` | 100 | time limit, steps |
+    | `length_scale` | 0.03 | ℓ, m |
+    | `shape_degree` | 4 | degree N of the observed shape |
+    | `shape_lambda` | 1e-7 | λ of the streaming fit |
+    | `shape_every` | 10 | steps between refits |
+    | `sensor_noise` | None | :class:`~rollrl.sensing.SensorNoise` or a dict of its fields |
+    | `grasp_force` | 5.0 | N |
+    | `substeps` | 1 | CF4 steps of the kinematics per control period |
+    | `singular_ratio` | 0.05 | the singularity rule's d_z/|d| threshold |
+    | `physics` | "analytic" | "analytic" or "mujoco" (= `PlateRollMuJoCo-v0`) |
+    | `mujoco_timestep` | 0.001 | MuJoCo's time step (s), with ``physics="mujoco"`` |
+    | `render_mode` | None | no render modes |
+
+    ## Version history
+
+    - v0: first version (analytic plates kinematics with the true shape; F/T sensing, pose
+      integration and streaming SH reconstruction for the observations).
+    """
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        super().__init__(self.build_core(1, **kwargs), render_mode)
+
+    @staticmethod
+    def build_core(
+        num_envs: int,
+        *,
+        object_set: str = "mixed",
+        split: str = "train",
+        privileged: bool = False,
+        dt: float = 0.15,
+        max_speed: float = 0.1,
+        max_steps: int = 100,
+        success_threshold: float = 0.1,
+        goal_max_angle: float | None = None,
+        position_goal: bool = False,
+        position_threshold: float = 0.005,
+        goal_position_radius: float = 0.03,
+        length_scale: float = 0.03,
+        reward: RewardWeights | dict | None = None,
+        shape_degree: int = 4,
+        shape_lambda: float = 1e-7,
+        shape_every: int = 10,
+        sensor_noise=None,
+        grasp_force: float = 5.0,
+        substeps: int = 1,
+        singular_ratio: float = 0.05,
+        planner: PlannerConfig | dict | str | None = None,
+        residual: bool = False,
+        physics: str = "analytic",
+        mujoco_timestep: float = 1e-3,
+    ) -> RollingCore:
+        """The batched core of ``num_envs`` PlateRoll sub-envs (arguments: the class doc)."""
+        if physics not in PHYSICS:
+            raise InvalidInputError(f"physics must be one of {PHYSICS}, got {physics!r}")
+        task = TaskConfig(
+            dt=dt, max_speed=max_speed, max_steps=max_steps, success_threshold=success_threshold,
+            goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
+            position_threshold=position_threshold, goal_position_radius=goal_position_radius,
+            length_scale=length_scale, reward=RewardWeights.from_value(reward),
+        )
+        objects = _object_set(object_set, split).objects
+        if physics == "mujoco":
+            backend = MuJoCoPhysics(num_envs, objects, grasp_force=grasp_force,
+                                    timestep=mujoco_timestep, singular_ratio=singular_ratio)
+        else:
+            backend = AnalyticPhysics(num_envs, objects, grasp_force=grasp_force,
+                                      substeps=substeps, singular_ratio=singular_ratio)
+        sensing = SensingConfig(shape_degree=shape_degree, shape_lambda=shape_lambda,
+                                shape_every=shape_every)
+        return RollingCore(
+            task, backend, objects_named=True, privileged=bool(privileged), sensing=sensing,
+            shape_degree=sensing.shape_degree, sensor_noise=_noise(sensor_noise),
+            planner=PlannerConfig.from_value(planner), residual=bool(residual),
+        )
+
+
+class PlateRollMuJoCoEnv(PlateRollEnv):
+    """`PlateRoll-v0` in MuJoCo physics (``rollrl/PlateRollMuJoCo-v0``).
+
+    ## Description
+
+    The same task, spaces, reward, reset options and ``info`` as :class:`PlateRollEnv` (one
+    task definition over another :class:`~rollrl.envs.physics.GripperPhysics`), so a policy
+    trained on the analytic env is evaluated here unchanged.  The physics is
+    :class:`~rollrl.envs.physics.MuJoCoPhysics`: the fixed lower plate, the upper plate on a
+    carriage driven in x, y and pressing with the grasp force in z, the object as its true
+    shape (native geom or convex mesh), soft contacts tuned to roll without slip or spin
+    (:mod:`rollrl.envs.mujoco_gripper`), and its simulated F/T sensor feeding the same sensing
+    pipeline.  Slip and spin, which the analytic model excludes, are what MuJoCo makes of them.
+
+    ## Arguments
+
+    As `PlateRoll-v0` (``physics`` is fixed to "mujoco"; ``substeps`` is unused).  MuJoCo
+    simulates one gripper per model: there is no batched vector form (use SB3's
+    ``DummyVecEnv`` or ``SubprocVecEnv`` over single envs).
+
+    ## Version history
+
+    - v0: first version.
+    """
+
+    @staticmethod
+    def build_core(num_envs: int, **kwargs) -> RollingCore:
+        """The core of ``num_envs`` sub-envs on MuJoCo physics (arguments: `PlateRoll-v0`)."""
+        if kwargs.get("physics", "mujoco") != "mujoco":
+            raise InvalidInputError("PlateRollMuJoCo-v0 runs on MuJoCo: drop the physics argument")
+        kwargs["physics"] = "mujoco"
+        return PlateRollEnv.build_core(num_envs, **kwargs)

@@ -1,0 +1,168 @@
+"""The reorientation task: settings, reward weights and the observation layout (physics-free).
+
+Notation (DESIGN §2; world frame z up, lower plate z = 0):
+
+- R: true object orientation (body to world), R₀ at the episode start, R_g the goal; the
+  *goal rotation* ΔR_g = R_g R₀ᵀ is the world-frame rotation the episode asks for.
+- R̂: the estimated rotation since the start (R̂ = R R₀ᵀ when it is exact); the world-frame error
+  rotation is E = ΔR_g R̂ᵀ (= R_g Rᵀ when exact), e = log(E) its rotation vector and
+  θ = |e| ∈ [0, π] the orientation error (rad).  Expressing e in the world (plate) frame, where
+  the actions act, is what makes the task learnable (``shared/notes/ppo-plateball-baseline.md``).
+- p: (x, y) of the lower contact, p_g its goal (position goals only), δ = |p_g − p| (m).
+- a ∈ [−1, 1]²: the normalized action; the upper plate moves at v = a·max_speed (m/s).
+- ℓ: the length scale that normalizes lengths in observations (m).
+
+Reward of a step (weights :class:`RewardWeights`)::
+
+    r = w_progress (θ_prev − θ) + w_position (δ_prev − δ)/ℓ − w_action |a|²
+        + w_success·[success] − w_singular·[singular]
+
+Success: θ < success_threshold (and δ < position_threshold with a position goal), judged on
+the true state; it terminates the episode, as does the singularity rule of the physics.  The
+time limit (``max_steps``) truncates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from rollrl.errors import InvalidInputError
+
+__all__ = ["ObservationField", "ObservationLayout", "RewardWeights", "TaskConfig"]
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward terms (module doc); all ≥ 0."""
+
+    progress: float = 10.0
+    """Per radian of orientation-error decrease (w_progress)."""
+    position: float = 10.0
+    """Per length scale ℓ of contact-position-error decrease (position goals only)."""
+    action: float = 0.01
+    """Cost per |a|² of the executed normalized action."""
+    success: float = 10.0
+    """Bonus on the step that reaches the goal."""
+    singular: float = 1.0
+    """Penalty on the step that hits the singularity rule (the episode ends there)."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
+                raise InvalidInputError(f"RewardWeights.{f.name} must be a finite number ≥ 0, "
+                                        f"got {v!r}")
+
+    @classmethod
+    def from_value(cls, value) -> RewardWeights:
+        """A :class:`RewardWeights`, or one built from a mapping (unknown keys are an error)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            known = {f.name for f in fields(cls)}
+            unknown = sorted(set(value) - known)
+            if unknown:
+                raise InvalidInputError(
+                    f"reward: unknown weight(s) {unknown}; valid weights are {sorted(known)}"
+                )
+            return cls(**value)
+        raise InvalidInputError(f"reward must be a RewardWeights or a mapping, got {value!r}")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Settings of the reorientation task shared by every rolling env."""
+
+    dt: float = 0.15
+    """Control period: each action is held this long (s)."""
+    max_speed: float = 0.1
+    """Plate speed of a unit action (m/s)."""
+    max_steps: int = 80
+    """Time limit in steps (truncation)."""
+    success_threshold: float = 0.1
+    """Success when the orientation error θ is below this (rad)."""
+    goal_max_angle: float | None = None
+    """None: goal orientation uniform on SO(3); else the goal rotation ΔR_g has a uniform
+    random axis and an angle uniform in [0, goal_max_angle] (rad)."""
+    position_goal: bool = False
+    """Also ask for a lower-contact position p_g (observed, rewarded, needed for success)."""
+    position_threshold: float = 0.005
+    """Position success tolerance δ (m), with a position goal."""
+    goal_position_radius: float = 0.03
+    """Goal positions are uniform in the disc of this radius about the start (m)."""
+    length_scale: float = 0.03
+    """ℓ, normalizing lengths in observations and the position reward (m)."""
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    """The reward weights."""
+
+    def __post_init__(self):
+        for name in ("dt", "max_speed", "success_threshold", "position_threshold",
+                     "goal_position_radius", "length_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+                    and v > 0):
+                raise InvalidInputError(f"{name} must be a positive finite number, got {v!r}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int | np.integer) \
+                or self.max_steps < 1:
+            raise InvalidInputError(f"max_steps must be an integer ≥ 1, got {self.max_steps!r}")
+        if self.success_threshold >= np.pi:
+            raise InvalidInputError(
+                f"success_threshold must be < π rad, got {self.success_threshold}"
+            )
+        if self.goal_max_angle is not None and not 0 < self.goal_max_angle <= np.pi:
+            raise InvalidInputError(
+                f"goal_max_angle must be None or in (0, π] rad, got {self.goal_max_angle!r}"
+            )
+        if not isinstance(self.reward, RewardWeights):
+            object.__setattr__(self, "reward", RewardWeights.from_value(self.reward))
+
+
+@dataclass(frozen=True)
+class ObservationField:
+    """One named block of the flat observation vector.
+
+    Attributes:
+        name: field name (documented in the env's observation table).
+        size: number of entries.
+        low: lower bound of every entry.
+        high: upper bound of every entry (values are clipped into [low, high]).
+    """
+
+    name: str
+    size: int
+    low: float
+    high: float
+
+
+class ObservationLayout:
+    """The ordered fields of an env's observation, their slices and the Box bounds.
+
+    Args:
+        fields: the fields in order.
+    """
+
+    def __init__(self, fields_: list[ObservationField]):
+        self.fields = tuple(fields_)
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for f in self.fields:
+            self.slices[f.name] = slice(start, start + f.size)
+            start += f.size
+        self.size = start
+        self.low = np.concatenate([np.full(f.size, f.low) for f in self.fields]).astype(np.float32)
+        self.high = np.concatenate([np.full(f.size, f.high) for f in self.fields]).astype(
+            np.float32
+        )
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Field names in order."""
+        return tuple(f.name for f in self.fields)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.slices

@@ -1,0 +1,331 @@
+"""Batched vector envs of the analytic rolling envs: SB3's ``VecEnv`` and gymnasium's form.
+
+Notation: B sub-envs; everything is one :class:`~rollrl.envs.core.RollingCore` of B rows, so a
+step of all sub-envs (and a reset of any subset) is a handful of array operations.
+
+- :class:`RollingVecEnv` (stable-baselines3 ``VecEnv``): auto-resets a sub-env in the step that
+  ends its episode, like SB3's ``DummyVecEnv``: ``infos[i]["terminal_observation"]`` holds the
+  last observation of the finished episode, ``infos[i]["TimeLimit.truncated"]`` whether it was a
+  time limit (bootstrap) rather than a termination, and the observation returned is the new
+  episode's first.  ``infos[i]`` is a lazy view of the batched info arrays (building B dicts
+  per step would cost more than the physics); it behaves like a dict (``get``, ``[]``,
+  assignment, ``copy()``).  ``last_infos`` has the batched arrays themselves.
+- :class:`RollingVectorEnv` (``gymnasium.vector.VectorEnv``, autoreset mode ``SAME_STEP``):
+  infos are a dict of arrays with ``_key`` masks; a finished episode's observation and info are
+  in ``infos["final_obs"]`` and ``infos["final_info"]``.
+
+Seeding: sub-env b of a vector env seeded s follows the episode stream of a single env reset
+with seed s + b, so identical seeds give identical rollouts and the vector env reproduces
+single envs step for step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, MutableMapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from rollrl.envs.core import RollingCore
+from rollrl.errors import InvalidInputError
+
+__all__ = ["ENV_CLASSES", "RollingVecEnv", "RollingVectorEnv", "make_vec_env",
+           "make_vector_env"]
+
+
+def _env_classes() -> dict[str, type]:
+    from rollrl.envs.plate_ball import PlateBallEnv
+    from rollrl.envs.plate_roll import PlateRollEnv
+
+    return {"rollrl/PlateBall-v0": PlateBallEnv, "rollrl/PlateRoll-v0": PlateRollEnv}
+
+
+ENV_CLASSES = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0")
+"""The env ids with a batched vector form."""
+
+
+def _core(env_id: str, n_envs: int, env_kwargs: dict) -> RollingCore:
+    classes = _env_classes()
+    if env_id not in classes:
+        raise InvalidInputError(
+            f"env_id {env_id!r} has no batched vector env; choose one of {sorted(classes)} "
+            "(for the others, e.g. PlateRollMuJoCo-v0, vectorize single envs with "
+            "stable_baselines3.common.env_util.make_vec_env)"
+        )
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
+        raise InvalidInputError(f"n_envs must be an integer ≥ 1, got {n_envs!r}")
+    if env_kwargs.get("render_mode") is not None:
+        raise InvalidInputError("render_mode: the rolling envs have no render modes")
+    env_kwargs = {k: v for k, v in env_kwargs.items() if k != "render_mode"}
+    return classes[env_id].build_core(int(n_envs), **env_kwargs)
+
+
+def _spaces(core: RollingCore) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    L = core.layout
+    return (gym.spaces.Box(L.low, L.high, dtype=np.float32),
+            gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32))
+
+
+class InfoView(MutableMapping):
+    """Sub-env i's info as a mapping over the batched info arrays (values read on access).
+
+    Args:
+        arrays: the step's batched info arrays (not modified).
+        i: the sub-env.
+        extra: keys of this sub-env only (e.g. ``terminal_observation``).
+    """
+
+    __slots__ = ("_arrays", "_extra", "_i")
+
+    def __init__(self, arrays: dict[str, np.ndarray], i: int, extra: dict | None = None):
+        self._arrays = arrays
+        self._i = i
+        self._extra = extra if extra is not None else {}
+
+    def __getitem__(self, key: str) -> Any:
+        if key in self._extra:
+            return self._extra[key]
+        v = self._arrays[key]
+        return v[self._i].item() if v.ndim == 1 else v[self._i].copy()
+
+    def __setitem__(self, key: str, value) -> None:
+        self._extra[key] = value
+
+    def __delitem__(self, key: str) -> None:
+        if key in self._extra:
+            del self._extra[key]
+        else:
+            raise KeyError(f"{key!r} is a batched info entry and cannot be deleted")
+
+    def __iter__(self) -> Iterator[str]:
+        yield from self._arrays
+        yield from (k for k in self._extra if k not in self._arrays)
+
+    def __len__(self) -> int:
+        return len(set(self._arrays) | set(self._extra))
+
+    def copy(self) -> dict:
+        """A plain dict of this sub-env's info."""
+        return dict(self.items())
+
+    def __repr__(self) -> str:
+        return f"InfoView({self.copy()!r})"
+
+    def __reduce__(self):
+        return dict, (self.copy(),)
+
+
+class RollingVecEnv(VecEnv):
+    """SB3 ``VecEnv`` over one batched core (module doc).  Built by :func:`make_vec_env`.
+
+    Args:
+        core: the batched core of B sub-envs.
+        seed: seed of sub-env 0 (sub-env b gets seed + b); None: random.
+    """
+
+    def __init__(self, core: RollingCore, seed: int | None = 0):
+        self.core = core
+        self.render_mode = None
+        obs_space, act_space = _spaces(core)
+        super().__init__(core.num_envs, obs_space, act_space)
+        self.seed(seed)
+        self.last_infos: dict[str, np.ndarray] = {}
+        self._actions: np.ndarray | None = None
+
+    # -- VecEnv API -------------------------------------------------------------------------------
+    def reset(self):
+        """Reset every sub-env (with the seeds of :meth:`seed` and options of ``set_options``)."""
+        B = self.num_envs
+        seeded = [i for i, s in enumerate(self._seeds) if s is not None]
+        if seeded:
+            self.core.seed(seeded, [self._seeds[i] for i in seeded])
+        options = [o or None for o in self._options]
+        self.core.reset(np.arange(B), options)
+        self._reset_seeds()
+        self._reset_options()
+        info = self.core.info()
+        self.reset_infos = [InfoView(info, i) for i in range(B)]
+        return self.core.observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions [B, 2] of the next :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self):
+        """Step every sub-env, auto-reset the finished ones; (obs, rewards, dones, infos)."""
+        if self._actions is None:
+            raise InvalidInputError("step_wait called without step_async(actions)")
+        actions, self._actions = self._actions, None
+        reward, terminated, truncated, info = self.core.step(actions)
+        obs = self.core.observe()
+        done = terminated | truncated
+        info["TimeLimit.truncated"] = truncated
+        self.last_infos = info
+        extras: list[dict | None] = [None] * self.num_envs
+        idx = np.flatnonzero(done)
+        if idx.size:
+            for i in idx.tolist():
+                extras[i] = {"terminal_observation": obs[i].copy()}
+            self.core.reset(idx)
+            obs[idx] = self.core.observe(idx)
+            reset_info = self.core.info()
+            for i in idx.tolist():
+                self.reset_infos[i] = InfoView(reset_info, i)
+        infos = [InfoView(info, i, extras[i]) for i in range(self.num_envs)]
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        """An attribute of the (shared) env settings, once per sub-env in ``indices``."""
+        n = len(self._get_indices(indices))
+        if attr_name == "render_mode":
+            return [None] * n
+        for owner in (self.core, self.core.task):
+            if hasattr(owner, attr_name):
+                return [getattr(owner, attr_name)] * n
+        raise AttributeError(f"the rolling vector env has no attribute {attr_name!r}")
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Settings are frozen: always raises (build a new env with other arguments)."""
+        raise AttributeError(
+            f"cannot set {attr_name!r}: the rolling envs' settings are fixed at construction"
+        )
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        """Per-sub-env core methods: ``estimated_state``, ``planner_goal``, ``planner_model``."""
+        rows = list(self._get_indices(indices))
+        if method_name == "estimated_state":
+            return list(self.core.estimated_state(rows))
+        if method_name in ("planner_goal", "planner_model"):
+            return [getattr(self.core, method_name)(r) for r in rows]
+        raise AttributeError(f"the rolling vector env has no per-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices=None) -> list[bool]:
+        """The sub-envs are not gymnasium envs, so never wrapped."""
+        return [False] * len(self._get_indices(indices))
+
+    def _get_indices(self, indices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int | np.integer):
+            return [int(indices)]
+        return list(indices)
+
+
+class RollingVectorEnv(gym.vector.VectorEnv):
+    """``gymnasium.vector.VectorEnv`` over one batched core (module doc).
+
+    Args:
+        core: the batched core of B sub-envs.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}  # noqa: RUF012
+
+    def __init__(self, core: RollingCore):
+        self.core = core
+        self.num_envs = core.num_envs
+        self.single_observation_space, self.single_action_space = _spaces(core)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._seeded = False
+
+    @staticmethod
+    def _with_masks(info: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
+        out: dict[str, Any] = dict(info)
+        for k in info:
+            out["_" + k] = mask.copy()
+        return out
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict | None = None):
+        """Reset sub-envs (all, or ``options["reset_mask"]``); returns (obs [B, D], infos).
+
+        Args:
+            seed: an int (sub-env b gets seed + b), a list of per-sub-env seeds, or None.
+            options: reset options applied to every reset sub-env, plus an optional
+                ``reset_mask`` (bool [B]).
+        """
+        B = self.num_envs
+        options = dict(options or {})
+        mask = np.asarray(options.pop("reset_mask", np.ones(B, dtype=bool)), dtype=bool)
+        if mask.shape != (B,):
+            raise InvalidInputError(f"reset_mask must be bool [{B}], got {mask.shape}")
+        rows = np.flatnonzero(mask)
+        if isinstance(seed, int | np.integer):
+            self.core.seed(rows, int(seed) + rows)
+        elif seed is not None:
+            seeds = list(seed)
+            if len(seeds) != B:
+                raise InvalidInputError(f"seed must be an int or {B} seeds, got {len(seeds)}")
+            given = [i for i in rows.tolist() if seeds[i] is not None]
+            self.core.seed(given, [seeds[i] for i in given])
+        elif not self._seeded:
+            rng = np.random.default_rng()
+            self.core.seed(rows, rng.integers(0, 2**62, rows.size))
+        self._seeded = True
+        self.core.reset(rows, [options or None] * rows.size)
+        return self.core.observe(), self._with_masks(self.core.info(), mask)
+
+    def step(self, actions):
+        """Step all sub-envs, auto-resetting finished ones in the same step (SAME_STEP)."""
+        reward, terminated, truncated, info = self.core.step(actions)
+        obs = self.core.observe()
+        done = terminated | truncated
+        infos = self._with_masks(info, np.ones(self.num_envs, dtype=bool))
+        idx = np.flatnonzero(done)
+        if idx.size:
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in idx.tolist():
+                final_obs[i] = obs[i].copy()
+            self.core.reset(idx)
+            obs[idx] = self.core.observe(idx)
+            after = self.core.info()
+            for k, v in after.items():  # top-level info of a reset sub-env: its reset info
+                infos[k][idx] = v[idx]
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = self._with_masks(info, done)
+            infos["_final_info"] = done.copy()
+        return obs, reward, terminated, truncated, infos
+
+    def close_extras(self, **kwargs) -> None:
+        """Nothing to release."""
+
+
+def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -> RollingVecEnv:
+    """A batched SB3 ``VecEnv`` of ``n_envs`` sub-envs of ``env_id`` (PPO trains on it directly).
+
+    Args:
+        env_id: ``"rollrl/PlateBall-v0"`` or ``"rollrl/PlateRoll-v0"``.
+        n_envs: number of sub-envs B.
+        seed: sub-env b is seeded seed + b (like SB3's ``make_vec_env``); None: random.
+        **env_kwargs: the env's keyword arguments (as for ``gymnasium.make``).
+
+    Example:
+        >>> venv = make_vec_env("rollrl/PlateBall-v0", n_envs=4, seed=0)
+        >>> venv.reset().shape
+        (4, 8)
+    """
+    return RollingVecEnv(_core(env_id, n_envs, env_kwargs), seed)
+
+
+def make_vector_env(env_id: str, num_envs: int, **env_kwargs) -> RollingVectorEnv:
+    """The gymnasium ``VectorEnv`` form (also ``gymnasium.make_vec(env_id, num_envs)``)."""
+    return RollingVectorEnv(_core(env_id, num_envs, env_kwargs))
+
+
+def plate_ball_vector(num_envs: int = 1, **env_kwargs) -> RollingVectorEnv:
+    """Vector entry point of ``rollrl/PlateBall-v0`` for ``gymnasium.make_vec``."""
+    return make_vector_env("rollrl/PlateBall-v0", num_envs, **env_kwargs)
+
+
+def plate_roll_vector(num_envs: int = 1, **env_kwargs) -> RollingVectorEnv:
+    """Vector entry point of ``rollrl/PlateRoll-v0`` for ``gymnasium.make_vec``."""
+    return make_vector_env("rollrl/PlateRoll-v0", num_envs, **env_kwargs)

@@ -1,0 +1,577 @@
+"""The rolling envs (rollrl.envs): every registered env checked the same way, the vector envs,
+the object sets, the physics backend and its singularity rule, PPO and the in-env planner."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import rollrl  # noqa: F401  (registers the envs)
+from rollrl.envs import (
+    ENV_IDS,
+    AnalyticPhysics,
+    GripperPhysics,
+    RollingCore,
+    RollingObject,
+    ShapeBatch,
+    make_vec_env,
+    make_vector_env,
+    object_set,
+    planner_policy,
+)
+from rollrl.envs.objects import MIN_CONVEXITY, SPLITS
+from rollrl.envs.task import TaskConfig
+from rollrl.errors import InvalidInputError
+from rollrl.geometry import Ellipsoid
+from rollrl.geometry.so3 import geodesic_angle, matrix_to_quat, random_rotations
+from rollrl.kinematics.plates import Plates
+
+# Every registered env, in the variants whose observation or reward differ.
+CASES = [
+    ("rollrl/PlateBall-v0", {}),
+    ("rollrl/PlateBall-v0", {"position_goal": True, "goal_max_angle": 1.0}),
+    ("rollrl/PlateRoll-v0", {}),
+    ("rollrl/PlateRoll-v0", {"privileged": True, "object_set": "star"}),
+    ("rollrl/PlateRoll-v0", {"sensor_noise": {"force_std": 0.02, "torque_std": 2e-4},
+                             "position_goal": True}),
+    ("rollrl/PlateRollMuJoCo-v0", {"object_set": "ellipsoids"}),
+]
+IDS = [f"{e.split('/')[1]}{'-' + '-'.join(k) if k else ''}" for e, k in CASES]
+INFO_KEYS = {"orientation", "goal_orientation", "orientation_error", "is_success",
+             "plate_travel", "object_position", "contact_position", "steps", "singular",
+             "reward_progress", "reward_action", "reward_success", "reward_singular"}
+
+
+def rollout(env, seed: int, steps: int, action_seed: int = 0):
+    """(observations, rewards, terminations, infos) of a random-action rollout with resets."""
+    rng = np.random.default_rng(action_seed)
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, False, info)]
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1.2, 1.2, 2).astype(np.float32))
+        out.append((obs, r, term, info))
+        if term or trunc:
+            obs, info = env.reset()
+            out.append((obs, 0.0, False, info))
+    return out
+
+
+def same_rollouts(a, b) -> None:
+    assert len(a) == len(b)
+    for (o1, r1, t1, i1), (o2, r2, t2, i2) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2 and t1 == t2
+        np.testing.assert_array_equal(i1["orientation"], i2["orientation"])
+
+
+def test_registered():
+    for env_id in ENV_IDS:
+        assert env_id in gym.registry
+        spec = gym.registry[env_id]
+        assert isinstance(spec.entry_point, str)
+        assert isinstance(spec.vector_entry_point, str) == ("MuJoCo" not in env_id)
+    with pytest.raises(InvalidInputError, match="no batched vector env"):
+        make_vec_env("rollrl/PlateRollMuJoCo-v0", 2)
+
+
+@pytest.mark.parametrize("family", ["ellipsoids", "star"])
+def test_mujoco_env_agrees_with_the_analytic_env(family):
+    """The same actions in both physics: orientations agree to what MuJoCo's soft contacts
+    allow (penetration ≈ 50 µm shortens the lever arm by ~0.2 %, plus servo transients)."""
+    kw = {"object_set": family, "privileged": True, "max_steps": 30}
+    mj, an = gym.make("rollrl/PlateRollMuJoCo-v0", **kw), gym.make("rollrl/PlateRoll-v0", **kw)
+    options = {"object": 1, "initial_orientation": [0.9, 0.1, -0.3, 0.2]}
+    mj.reset(seed=0, options=options)
+    an.reset(seed=0, options=options)
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(20):
+        a = rng.uniform(-1, 1, 2).astype(np.float32)
+        *_, i1 = mj.step(a)
+        *_, i2 = an.step(a)
+        worst = max(worst, float(geodesic_angle(i1["orientation"], i2["orientation"])))
+        assert not (i1["singular"] or i2["singular"])
+    assert worst < 0.02, worst
+
+
+# -- every env the same way ------------------------------------------------------------------------
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_env_checkers(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a checker warning is a failure, not noise
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_same_seed_determinism(env_id, kwargs):
+    kw = {**kwargs, "max_steps": 12}
+    a = rollout(gym.make(env_id, **kw), seed=7, steps=30)
+    b = rollout(gym.make(env_id, **kw), seed=7, steps=30)
+    same_rollouts(a, b)
+    c = rollout(gym.make(env_id, **kw), seed=8, steps=3)
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_pickle_continues_identically(env_id, kwargs):
+    env = gym.make(env_id, **kwargs).unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        env.step(rng.uniform(-1, 1, 2))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(5):
+        a = rng.uniform(-1, 1, 2)
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_observations_finite_in_space_and_reward_terms_sum(env_id, kwargs):
+    env = gym.make(env_id, **{**kwargs, "max_steps": 15})
+    space = env.observation_space
+    for obs, reward, _, info in rollout(env, seed=11, steps=40):
+        assert obs.dtype == np.float32 and np.all(np.isfinite(obs)) and obs in space
+        assert INFO_KEYS <= set(info)
+        terms = [v for k, v in info.items() if k.startswith("reward_")]
+        assert reward == pytest.approx(sum(terms), abs=1e-12)
+        assert np.isfinite(info["orientation_error"]) and 0 <= info["orientation_error"] <= np.pi
+        q, g = info["orientation"], info["goal_orientation"]
+        assert geodesic_angle(q, g) == pytest.approx(info["orientation_error"], abs=1e-9)
+        assert info["plate_travel"] >= 0.0
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_reset_options_are_honored(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    rng = np.random.default_rng(5)
+    q0, qg = matrix_to_quat(random_rotations(2, rng))
+    options = {"initial_orientation": q0, "goal_orientation": -qg,
+               "initial_position": [0.01, -0.02]}
+    if kwargs.get("position_goal"):
+        options["goal_position"] = [0.02, 0.0]
+    if "PlateRoll" in env_id:
+        options["object"] = 3
+    obs, info = env.reset(seed=0, options=options)
+    # MuJoCo settles the grasp at reset: the object turns by ≲ 1e-4 rad, contacts sink ~50 µm.
+    tol = 1e-3 if "MuJoCo" in env_id else 1e-9
+    assert geodesic_angle(info["orientation"], q0) < tol
+    assert geodesic_angle(info["goal_orientation"], qg) < 1e-9
+    assert info["orientation_error"] == pytest.approx(float(geodesic_angle(q0, qg)), abs=tol)
+    np.testing.assert_allclose(info["contact_position"], [0.01, -0.02], atol=tol)
+    # The observed error is E = R_g R₀ᵀ at the start, whatever the estimator's frame.
+    fields = env.unwrapped.observation_fields
+    assert np.linalg.norm(obs[fields["orientation_error"]]) == pytest.approx(
+        info["orientation_error"], abs=max(tol, 1e-5))
+    if kwargs.get("position_goal"):
+        np.testing.assert_allclose(info["goal_position"], [0.02, 0.0])
+        assert info["position_error"] == pytest.approx(np.hypot(0.01, 0.02), abs=tol)
+    if "PlateRoll" in env_id:
+        assert info["object"] == 3
+        name = env.unwrapped.core.objects[5].name
+        assert env.reset(options={"object": name})[1]["object"] == 5
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"initial_orientaton": [1, 0, 0, 0]}, "initial_orientaton"),
+        ({"goal_orientation": [1, 0, 0]}, "goal_orientation"),
+        ({"goal_orientation": [0, 0, 0, 0]}, "goal_orientation"),
+        ({"initial_orientation": [np.nan, 0, 0, 1]}, "initial_orientation"),
+        ({"initial_position": "here"}, "initial_position"),
+        ({"goal_position": [0.0, 0.0]}, "position_goal"),
+        ({"object": 2}, "object"),
+    ],
+)
+def test_invalid_reset_options(options, match):
+    env = gym.make("rollrl/PlateBall-v0")
+    with pytest.raises(InvalidInputError, match=match):
+        env.reset(seed=0, options=options)
+
+
+def test_invalid_object_options():
+    env = gym.make("rollrl/PlateRoll-v0", privileged=True)
+    n = len(object_set("mixed", "train"))
+    for bad, match in ((n, r"\[0, 96\)"), (-1, "object"), ("no/such/object", "no object named"),
+                       (1.5, "index or a name")):
+        with pytest.raises(InvalidInputError, match=match):
+            env.reset(seed=0, options={"object": bad})
+
+
+def test_bad_actions():
+    env = gym.make("rollrl/PlateBall-v0").unwrapped
+    env.reset(seed=0)
+    for bad in (np.zeros(3), np.zeros((1, 2)), 0.5):
+        with pytest.raises(InvalidInputError, match="action must have shape"):
+            env.step(bad)
+    with pytest.raises(InvalidInputError, match="non-finite"):
+        env.step(np.array([np.nan, 0.0]))
+    # Out of range is clipped: the same step as the clipped action.
+    a, b = (gym.make("rollrl/PlateBall-v0").unwrapped for _ in range(2))
+    a.reset(seed=1)
+    b.reset(seed=1)
+    oa, ra, *_ = a.step(np.array([3.0, -7.0]))
+    ob, rb, *_ = b.step(np.array([1.0, -1.0]))
+    np.testing.assert_array_equal(oa, ob)
+    assert ra == rb
+    venv = make_vec_env("rollrl/PlateBall-v0", 3)
+    venv.reset()
+    with pytest.raises(InvalidInputError, match=r"\(3, 2\)"):
+        venv.step(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "match"),
+    [
+        ("rollrl/PlateRoll-v0", {"object_set": "cubes"}, "unknown set 'cubes'"),
+        ("rollrl/PlateRoll-v0", {"split": "validation"}, "unknown split"),
+        ("rollrl/PlateBall-v0", {"dt": -0.1}, "dt"),
+        ("rollrl/PlateBall-v0", {"max_steps": 0}, "max_steps"),
+        ("rollrl/PlateBall-v0", {"radius": 0.0}, "radius"),
+        ("rollrl/PlateBall-v0", {"reward": {"sucess": 1.0}}, "sucess"),
+        ("rollrl/PlateBall-v0", {"residual": True}, "residual"),
+        ("rollrl/PlateBall-v0", {"planner": "rrt"}, "planner"),
+        ("rollrl/PlateBall-v0", {"render_mode": "human"}, "render_mode"),
+        ("rollrl/PlateRoll-v0", {"sensor_noise": {"force": 1.0}}, "sensor_noise"),
+    ],
+)
+@pytest.mark.filterwarnings("ignore:.*render_mode.*:UserWarning")
+def test_bad_constructor_arguments(env_id, kwargs, match):
+    with pytest.raises(InvalidInputError, match=match):
+        gym.make(env_id, **kwargs)
+
+
+# -- vector envs ----------------------------------------------------------------------------------
+VEC_CASES = [CASES[0], CASES[1], CASES[2], CASES[4]]  # the batched (analytic) envs
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), VEC_CASES, ids=[IDS[i] for i in (0, 1, 2, 4)])
+def test_vec_env_matches_single_envs(env_id, kwargs):
+    kw = {**kwargs, "max_steps": 6}  # several auto-resets within the run
+    n, seed = 3, 21
+    venv = make_vec_env(env_id, n, seed=seed, **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
+    obs_v = venv.reset()
+    obs_s = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs_v, np.stack(obs_s))
+    rng = np.random.default_rng(2)
+    resets = 0
+    for _ in range(20):
+        actions = rng.uniform(-1.1, 1.1, (n, 2)).astype(np.float32)
+        obs_v, rew_v, done_v, infos = venv.step(actions)
+        for i, e in enumerate(singles):
+            o, r, term, trunc, info = e.step(actions[i])
+            assert rew_v[i] == np.float32(r)
+            assert done_v[i] == (term or trunc)
+            assert infos[i]["orientation_error"] == info["orientation_error"]
+            if term or trunc:
+                resets += 1
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o)
+                assert infos[i]["TimeLimit.truncated"] == (trunc and not term)
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs_v[i], o)
+    assert resets >= n
+
+
+def test_gymnasium_vector_form_matches_single_envs():
+    n, seed = 4, 3
+    venv = gym.make_vec("rollrl/PlateBall-v0", num_envs=n, max_steps=5)
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    singles = [gym.make("rollrl/PlateBall-v0", max_steps=5) for _ in range(n)]
+    obs_v, info_v = venv.reset(seed=seed)
+    for i, e in enumerate(singles):
+        np.testing.assert_array_equal(obs_v[i], e.reset(seed=seed + i)[0])
+    assert info_v["_orientation"].all()
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        assert actions in venv.action_space
+        obs_v, rew_v, term_v, trunc_v, info_v = venv.step(actions)
+        assert obs_v in venv.observation_space
+        for i, e in enumerate(singles):
+            o, r, term, trunc, _ = e.step(actions[i])
+            assert (rew_v[i], term_v[i], trunc_v[i]) == (r, term, trunc)
+            if term or trunc:
+                np.testing.assert_array_equal(info_v["final_obs"][i], o)
+                assert info_v["_final_info"][i]
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs_v[i], o)
+    # The same form straight from the package, and partial resets.
+    v2 = make_vector_env("rollrl/PlateBall-v0", 3)
+    obs, _ = v2.reset(seed=0)
+    before = obs.copy()
+    v2.step(np.ones((3, 2), dtype=np.float32))
+    obs, _ = v2.reset(options={"reset_mask": np.array([True, False, False])})
+    assert not np.array_equal(obs[0], before[0])  # episode 1 of sub-env 0: a new draw
+
+
+def test_vec_env_seeding_and_batched_resets():
+    a = make_vec_env("rollrl/PlateRoll-v0", 8, seed=4, max_steps=3)
+    b = make_vec_env("rollrl/PlateRoll-v0", 8, seed=4, max_steps=3)
+    c = make_vec_env("rollrl/PlateRoll-v0", 8, seed=5, max_steps=3)
+    oa, ob, oc = a.reset(), b.reset(), c.reset()
+    np.testing.assert_array_equal(oa, ob)
+    assert not np.array_equal(oa, oc)
+    rng = np.random.default_rng(0)
+    for _ in range(7):
+        act = rng.uniform(-1, 1, (8, 2)).astype(np.float32)
+        ra, rb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ra[0], rb[0])
+        np.testing.assert_array_equal(ra[1], rb[1])
+    assert a.get_attr("max_steps") == [3] * 8
+    assert len(a.env_method("estimated_state", indices=[0, 2])) == 2
+    with pytest.raises(AttributeError):
+        a.set_attr("dt", 0.1)
+    info = ra[3][0]
+    assert set(INFO_KEYS) <= set(info) and isinstance(info.copy(), dict)
+    info["extra"] = 1
+    assert info["extra"] == 1
+    assert pickle.loads(pickle.dumps(info))["extra"] == 1
+
+
+def test_ppo_trains_on_vec_env():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    for env_id, kw, steps in (("rollrl/PlateBall-v0", {}, 4096),
+                              ("rollrl/PlateRoll-v0", {"max_steps": 20}, 1024)):
+        venv = VecMonitor(make_vec_env(env_id, 32, seed=0, **kw))
+        model = PPO("MlpPolicy", venv, n_steps=32, batch_size=256, n_epochs=2, seed=0,
+                    policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+        model.learn(steps)
+        assert model.num_timesteps >= steps
+        action, _ = model.predict(venv.reset(), deterministic=True)
+        assert action.shape == (32, 2) and np.all(np.isfinite(action))
+
+
+# -- the in-env planner ---------------------------------------------------------------------------
+def test_planner_policy_reaches_the_goal():
+    env = gym.make("rollrl/PlateBall-v0", max_steps=80)
+    policy = planner_policy(env, horizon_steps=20)
+    successes = 0
+    for seed in (0, 1):
+        obs, info = env.reset(seed=seed)
+        assert info["orientation_error"] > 0.5
+        for _ in range(80):
+            action, _ = policy.predict(obs)
+            obs, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+        successes += info["is_success"]
+        assert info["orientation_error"] < 0.1 or not term
+    assert successes == 2
+
+
+def test_planner_option_expert_and_residual():
+    env = gym.make("rollrl/PlateBall-v0", planner="continuation", goal_max_angle=1.5)
+    obs, info = env.reset(seed=4)
+    fields = env.unwrapped.observation_fields
+    np.testing.assert_allclose(obs[fields["planner_action"]], info["planner_action"], atol=1e-6)
+    for _ in range(80):  # follow the expert actions shown in the observation
+        obs, _, term, trunc, info = env.step(obs[fields["planner_action"]])
+        if term or trunc:
+            break
+    assert info["is_success"]
+    res = gym.make("rollrl/PlateBall-v0", planner="continuation", residual=True,
+                   goal_max_angle=1.5)
+    res.reset(seed=4)
+    for _ in range(80):  # a zero residual follows the planner
+        _, _, term, trunc, info = res.step(np.zeros(2, dtype=np.float32))
+        if term or trunc:
+            break
+    assert info["is_success"]
+
+
+def test_planner_in_plate_roll_privileged():
+    env = gym.make("rollrl/PlateRoll-v0", privileged=True, object_set="ellipsoids",
+                   goal_max_angle=1.0)
+    policy = planner_policy(env, horizon_steps=20)
+    obs, info = env.reset(seed=2)
+    start = info["orientation_error"]
+    for _ in range(100):
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        if term or trunc:
+            break
+    assert info["is_success"], (start, info["orientation_error"])
+
+
+# -- object sets ----------------------------------------------------------------------------------
+def test_object_sets_fixed_disjoint_and_well_convex():
+    for family in ("ellipsoids", "superellipsoids", "star"):
+        train, test = (object_set(family, s) for s in SPLITS)
+        assert len(train) == 32 and len(test) == 8
+        assert object_set(family, "train") is train  # cached
+        tr = {tuple(np.round(o.coefficients, 12)) for o in train}
+        assert not tr & {tuple(np.round(o.coefficients, 12)) for o in test}
+        for o in (*train, *test):
+            if o.family != "ellipsoids":
+                conv = o.surface.convexity
+                assert conv.is_convex and conv.min_curvature * o.max_radius >= MIN_CONVEXITY
+    mixed = object_set("mixed", "test")
+    assert len(mixed) == 24 and {o.family for o in mixed} == {"ellipsoids", "superellipsoids",
+                                                              "star"}
+    with pytest.raises(InvalidInputError, match="unknown set"):
+        object_set("blobs")
+
+
+def test_shape_batch_support_matches_each_surface():
+    objs = object_set("mixed", "train").objects
+    rng = np.random.default_rng(0)
+    B = 64
+    assign = rng.integers(0, len(objs), B)
+    batch = ShapeBatch(objs, assign)
+    for _ in range(3):  # cold, then warm-started queries
+        n = rng.standard_normal((B, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        s = batch.support_point(n)
+        ref = np.stack([objs[a].surface.support_point(n[i : i + 1])[0]
+                        for i, a in enumerate(assign)])
+        # The solve stops at a normal error of 1e-7 rad: the point is within a few nm.
+        np.testing.assert_allclose(s, ref, atol=2e-8)
+        np.testing.assert_array_equal(batch.support_point(n), s)  # memoized exactly
+        np.testing.assert_allclose(batch.support_point(-n), np.stack(
+            [objs[a].surface.support_point(-n[i : i + 1])[0] for i, a in enumerate(assign)]),
+            atol=2e-8)
+    with pytest.raises(InvalidInputError, match="support queries must be"):
+        batch.support_point(np.ones((3, 3)))
+
+
+# -- physics --------------------------------------------------------------------------------------
+def test_analytic_physics_matches_the_plates_model():
+    objs = object_set("mixed", "test").objects
+    rng = np.random.default_rng(1)
+    B = 12
+    phys = AnalyticPhysics(B, objs)
+    assert isinstance(phys, GripperPhysics)
+    q = matrix_to_quat(random_rotations(B, rng))
+    idx = rng.integers(0, len(objs), B)
+    phys.reset(np.arange(B), q, rng.uniform(-0.01, 0.01, (B, 2)), idx)
+    x0 = phys.state()
+    us = rng.uniform(-0.1, 0.1, (5, B, 2))
+    for u in us:
+        phys.step(u, 0.1)
+    for i in range(B):
+        model = Plates(objs[idx[i]].surface)
+        x = x0[i : i + 1]
+        for u in us:
+            x = model.step(x, u[i : i + 1], 0.1)
+        np.testing.assert_allclose(phys.state()[i], x[0], atol=1e-9)
+    assert not phys.singular().any()
+    F, M = phys.wrench()
+    c_top, _ = phys.contacts()
+    assert np.all(F[:, 2] > 0) and np.allclose(np.sum(M * F, axis=1), 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.cross(c_top - phys.plate_position(), F), M, atol=1e-15)
+
+
+def _coin() -> RollingObject:
+    """A 60:1 disk: lying nearly flat, its contacts sit on opposite rims (d_z/|d| ≈ 2c/a)."""
+    axes = (0.06, 0.06, 0.001)
+    return RollingObject("coin", "ellipsoids", Ellipsoid(axes), axes, np.zeros(49), 0.06, True)
+
+
+def test_singularity_rule_holds_state_and_ends_the_episode():
+    """Rolling a coin towards flat drives d_z/|d| below singular_ratio: flagged, held, no NaN."""
+    physics = AnalyticPhysics(2, [_coin()], singular_ratio=0.05)
+    core = RollingCore(TaskConfig(max_steps=200), physics, objects_named=False, privileged=True,
+                       sensing=None, shape_degree=4)
+    c, s = np.cos(0.5), np.sin(0.5)
+    tilt = matrix_to_quat(np.array([[1, 0, 0], [0, c, -s], [0, s, c]]))
+    core.reset(np.arange(2), [{"initial_orientation": tilt}] * 2)
+    assert not core.physics.singular().any()
+    ended = np.zeros(2, dtype=bool)
+    for _ in range(40):  # the two rows roll the coin in opposite senses
+        reward, term, _, info = core.step(np.array([[0.0, 0.3], [0.0, -0.3]]))
+        obs = core.observe()
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(core.physics.state()))
+        assert np.all(np.isfinite(reward))
+        newly = term & info["singular"] & ~ended
+        assert np.all(info["reward_singular"][newly] == -1.0)
+        ended |= term & info["singular"]
+        if ended.any():
+            break
+    assert ended.any()
+    i = int(np.flatnonzero(ended)[0])
+    c_top, c_bot = core.physics.contacts()
+    d = c_top[i] - c_bot[i]
+    assert d[2] < 0.05 * np.linalg.norm(d) or core.physics.singular()[i]
+    held = core.physics.state()[i].copy()
+    core.step(np.ones((2, 2)))
+    np.testing.assert_array_equal(core.physics.state()[i], held)
+
+
+def test_support_failure_rule(monkeypatch):
+    """Rows whose support solve fails even alone are flagged and get a finite grid point."""
+    import rollrl.envs.objects as objects_module
+
+    objs = object_set("star", "train").objects[:4]
+    batch = ShapeBatch(objs, np.arange(4))
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+
+    def never_ok(surf, n_, uv0, tol, max_iter=10):
+        k = n_.shape[0]
+        return uv0, np.zeros(k, bool), np.zeros((k, 3)), np.zeros((k, 2, 3)), np.zeros((k, 2, 2))
+
+    def diverge(self, *args, **kwargs):
+        raise objects_module.ConvergenceError("forced")
+
+    monkeypatch.setattr(objects_module, "_fast_support", never_ok)
+    monkeypatch.setattr(objects_module._RowHarmonics, "support_parameters", diverge)
+    s = batch.support_point(n)
+    assert np.all(np.isfinite(s))
+    assert batch.take_failures().all()
+    assert not batch.take_failures().any()
+
+
+# -- the soak test --------------------------------------------------------------------------------
+SOAK_STEPS = int(os.environ.get("ROLLRL_SOAK_STEPS", "2000000"))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(7200)  # 10⁷ steps take ~10 minutes on one core
+def test_soak_random_actions():
+    """SOAK_STEPS env-steps (``ROLLRL_SOAK_STEPS``; the issue asks 10⁷) of random actions across
+    the envs and object sets, batched: zero NaN/inf, zero uncaught exceptions."""
+    cases = [("rollrl/PlateBall-v0", {}, 1024)] + [
+        ("rollrl/PlateRoll-v0", {"object_set": s, "split": sp, "max_steps": 60}, 1024)
+        for s in ("ellipsoids", "superellipsoids", "star", "mixed") for sp in SPLITS
+    ]
+    per_case = SOAK_STEPS // len(cases)
+    singular = done = 0
+    for env_id, kw, n in cases:
+        venv = make_vec_env(env_id, n, seed=17, **kw)
+        venv.reset()
+        rng = np.random.default_rng(0)
+        for _ in range(max(1, per_case // n)):
+            obs, rew, _, _ = venv.step(rng.uniform(-1.5, 1.5, (n, 2)))
+            assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+            assert np.all(np.isfinite(venv.core.physics.state()))
+            singular += int(venv.last_infos["singular"].sum())
+        done += max(1, per_case // n) * n
+        print(f"soak {env_id} {kw}: {max(1, per_case // n) * n} steps", flush=True)
+    print(f"soak: {done} env-steps, 0 non-finite, {singular} singular-flag env-steps")
+
+
+def test_streaming_shape_refit_matches_the_reconstruction():
+    """The env's direct fixed-λ refit gives SHStatistics.solve's coefficients."""
+    venv = make_vec_env("rollrl/PlateRoll-v0", 6, seed=1, shape_every=1)
+    venv.reset()
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        venv.step(rng.uniform(-1, 1, (6, 2)))
+    sensing = venv.core.sensing
+    lam = sensing.config.shape_lambda
+    ref = sensing.stats.solve(lam).coefficients
+    assert sensing.stats.counts.min() >= sensing.stats.p
+    np.testing.assert_allclose(sensing.coefficients, ref, rtol=1e-9, atol=1e-12)
