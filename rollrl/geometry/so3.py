@@ -10,7 +10,6 @@ the tests check them against scipy.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from rollrl._validation import as_array
 
@@ -94,13 +93,38 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix.  [..., 3, 3] -> [..., 4]."""
+    """Quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix.  [..., 3, 3] -> [..., 4].
+
+    Shepperd's method, batched: of the four algebraically equal expressions the one with the
+    largest pivot (1 + tr R, or 1 + 2R_ii − tr R) is used, so it is accurate at every angle.
+    """
     R = np.asarray(R, dtype=np.float64)
-    shape = R.shape[:-2]
-    xyzw = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
-    q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
-    q = np.where(q[:, :1] < 0, -q, q)
-    return q.reshape(*shape, 4)
+    r00, r11, r22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    tr = r00 + r11 + r22
+    pivots = np.stack([tr, r00, r11, r22], axis=-1)
+    k = np.argmax(pivots, axis=-1)
+    d21, d02, d10 = (
+        R[..., 2, 1] - R[..., 1, 2],
+        R[..., 0, 2] - R[..., 2, 0],
+        R[..., 1, 0] - R[..., 0, 1],
+    )
+    s21, s02, s10 = (
+        R[..., 2, 1] + R[..., 1, 2],
+        R[..., 0, 2] + R[..., 2, 0],
+        R[..., 1, 0] + R[..., 0, 1],
+    )
+    cand = np.stack(
+        [
+            np.stack([1 + tr, d21, d02, d10], axis=-1),
+            np.stack([d21, 1 + 2 * r00 - tr, s10, s02], axis=-1),
+            np.stack([d02, s10, 1 + 2 * r11 - tr, s21], axis=-1),
+            np.stack([d10, s02, s21, 1 + 2 * r22 - tr], axis=-1),
+        ],
+        axis=-2,
+    )  # [..., 4 cases, 4]
+    q = np.take_along_axis(cand, k[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
 
 
 def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
