@@ -54,7 +54,7 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
 
 def _env_for(suite: Suite, contender: str, env_kwargs: dict):
     kwargs = {**env_kwargs, **suite.env_kwargs}
-    if suite.env_id.endswith("PlateRoll-v0"):
+    if "PlateRoll" in suite.env_id:
         kwargs["privileged"] = spec(contender).privileged or kwargs.get("privileged", False)
         if spec(contender).name == "agent":
             kwargs["privileged"] = env_kwargs.get("privileged", False)
@@ -75,7 +75,7 @@ def run_contender(
     """Run one contender on the first ``episodes`` episodes of the suite."""
     env = _env_for(suite, name, env_kwargs)
     core = env.unwrapped.core
-    n_objects = len(core.objects) if suite.env_id.endswith("PlateRoll-v0") else None
+    n_objects = len(core.objects) if "PlateRoll" in suite.env_id else None
     policy = make_contender(name, env, agent=agent, seed=seed)
     out = []
     for i in tqdm(range(episodes), desc=name, disable=not progress, leave=False):

@@ -7,7 +7,7 @@ from pathlib import Path
 from rollrl.errors import InvalidInputError
 from rollrl.evaluation.contenders import spec
 from rollrl.evaluation.headtohead import run_contender, summarize, write_results
-from rollrl.evaluation.suites import get_suite
+from rollrl.evaluation.suites import COMPATIBLE_ENVS, get_suite
 
 
 def evaluate(
@@ -52,7 +52,9 @@ def evaluate(
     if suite is None:
         suite = "plateball-test"
     s = get_suite(suite)
-    if agent is not None and agent.config.env.id != s.env_id:
+    if agent is not None and s.env_id not in COMPATIBLE_ENVS.get(
+        agent.config.env.id, (agent.config.env.id,)
+    ):
         raise InvalidInputError(
             f"the checkpoint was trained on {agent.config.env.id}, suite {s.name!r} is for "
             f"{s.env_id}: choose a suite of that env"

@@ -78,7 +78,22 @@ SUITES: dict[str, Suite] = {
             2002,
             "training objects, sensing observations, success < 0.1 rad",
         ),
+        Suite(
+            "plateroll-mujoco-test",
+            "rollrl/PlateRollMuJoCo-v0",
+            {"split": "test"},
+            50,
+            2001,
+            "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
+        ),
     )
+}
+
+
+#: A checkpoint trained on the key may be evaluated on suites of these envs (same spaces).
+COMPATIBLE_ENVS = {
+    "rollrl/PlateBall-v0": ("rollrl/PlateBall-v0",),
+    "rollrl/PlateRoll-v0": ("rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0"),
 }
 
 
