@@ -9,8 +9,8 @@ Sets (each start and goal drawn from a fixed seed, the same for every planner):
 - ``vertical``: rotations by θ ∈ (0.1, 2π − 0.1) about the vertical, position free; plate travel
   is reported against the isoperimetric bound 2L*, L*(θ) = r√(φ(4π − φ)), φ = min(θ, 2π − θ).
 - ``ellipsoid``: random ellipsoids (semi-axes uniform in [15, 45] mm), orientations uniform.
-- ``reconstructed``: a star-shaped surface fitted (rollrl.reconstruction) to noisy contact
-  samples of a superellipsoid, when the reconstruction package is present.
+- ``reconstructed``: a star-shaped surface (degree 6, GCV) reconstructed from a 60 s
+  sensing-only exploration of an ellipsoid with 1 % force noise.
 
 All planners use a Fourier basis with 3 harmonics, T = 1 s, executed on 40 steps; success is
 |r| < 1e-6 at the endpoint of a fresh rollout.  One thread (BLAS pinned before numpy loads).
@@ -90,17 +90,20 @@ _RECON = {}
 
 
 def reconstructed_surface():
-    """A star surface fitted to 2,000 noisy samples of a superellipsoid (cached)."""
+    """A star surface (degree 6, GCV) reconstructed from a 60 s sensing-only exploration of an
+    ellipsoid (35/30/22 mm) with 1 % force noise (cached)."""
     if "s" not in _RECON:
         from rollrl.reconstruction import fit_star_surface  # optional until it lands
+        from rollrl.sensing import SensorNoise, explore
 
-        rng = np.random.default_rng(123)
-        d = rng.standard_normal((2000, 3))
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        a, e = np.array([0.035, 0.03, 0.025]), 0.8
-        rho = (np.sum(np.abs(d / a) ** (2 / e), axis=1)) ** (-e / 2)
-        pts = d * (rho * (1 + 0.002 * rng.standard_normal(2000)))[:, None]
-        _RECON["s"] = fit_star_surface(pts, degree=8, lam="gcv")
+        res = explore(
+            Ellipsoid((0.035, 0.03, 0.022)),
+            duration=60.0,
+            dt=0.02,
+            seed=7,
+            noise=SensorNoise(force_rel_std=0.01),
+        )
+        _RECON["s"] = fit_star_surface(res.points, degree=6, lam="gcv")
     return _RECON["s"]
 
 
