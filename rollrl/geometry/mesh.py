@@ -19,8 +19,13 @@ from rollrl.geometry.surface import Surface
 
 @dataclass(frozen=True)
 class TriangleMesh:
-    """vertices [V, 3] (m), faces [F, 3] (vertex indices, counter-clockwise seen from outside),
-    normals [V, 3] (unit, outward)."""
+    """A closed triangle mesh.
+
+    Attributes:
+        vertices: [V, 3] (m).
+        faces: [F, 3] vertex indices, counter-clockwise seen from outside.
+        normals: [V, 3] unit outward vertex normals.
+    """
 
     vertices: np.ndarray
     faces: np.ndarray
