@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -9,6 +10,8 @@ import torch
 
 from rollrl.errors import InvalidInputError
 from rollrl.training import ConfigError, RunError, load_agent, load_config, train
+
+CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 
 TINY = """
 inherit: {base}
@@ -24,7 +27,7 @@ eval: {{episodes: 3, compare: [random]}}
 @pytest.fixture
 def tiny_config(tmp_path):
     path = tmp_path / "tiny.yaml"
-    path.write_text(TINY.format(base="/work/main/configs/plateball.yaml"))
+    path.write_text(TINY.format(base=CONFIGS / "plateball.yaml"))
     return load_config(path)
 
 
@@ -35,9 +38,9 @@ def _write(tmp_path, text, name="c.yaml"):
 
 
 def test_every_shipped_config_loads():
-    import pathlib
-
-    for path in sorted(pathlib.Path("configs").glob("*.yaml")):
+    paths = sorted(CONFIGS.glob("*.yaml"))
+    assert len(paths) >= 5
+    for path in paths:
         cfg = load_config(path)
         assert cfg.env.id.startswith("rollrl/")
 
