@@ -56,7 +56,7 @@ from rollrl.errors import (
     SingularConfigurationError,
 )
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface
-from rollrl.geometry.analytic import direction_jet, direction_parameters
+from rollrl.geometry.analytic import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.harmonics import (
     harmonic_indices,
     n_coefficients,
@@ -67,7 +67,6 @@ from rollrl.geometry.so3 import cross
 from rollrl.geometry.surface import (
     ContactGeometry,
     Surface,
-    SurfaceJet,
     contact_geometry_from_jet,
 )
 
@@ -277,19 +276,11 @@ class _RowHarmonics(Surface):
         # Contiguous operands: the same summation order whatever the batch size, so a row's
         # result does not depend on which other rows share the call (bitwise reproducible).
         F = np.ascontiguousarray(self.F)
-        r, r_u, r_v, r_uu, r_uv, r_vv = (
+        rho = [
             np.einsum("bk,bk->b", F, np.ascontiguousarray(y))[:, None]
             for y in (Y.value, Y.d_u, Y.d_v, Y.d_uu, Y.d_uv, Y.d_vv)
-        )
-        d = direction_jet(uv)
-        return SurfaceJet(
-            c=r * d.c,
-            c_u=r_u * d.c + r * d.c_u,
-            c_v=r_v * d.c + r * d.c_v,
-            c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
-            c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
-            c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
-        )
+        ]
+        return radial_jet(rho, uv)
 
     def geometry_rows(self, rows: np.ndarray, uv: np.ndarray) -> ContactGeometry:
         """Montana's quantities of rows ``rows`` at uv [k, 2] (non-strict, for the solve)."""

@@ -31,6 +31,25 @@ def direction_jet(uv: np.ndarray) -> SurfaceJet:
     return SurfaceJet(d, d_u, d_v, d_uu, d_uv, d_vv)
 
 
+def radial_jet(rho_jet, uv: np.ndarray) -> SurfaceJet:
+    """Jet of a radial chart c = ρ(u, v)·d(u, v) by the product rule.
+
+    Args:
+        rho_jet: (ρ, ρ_u, ρ_v, ρ_uu, ρ_uv, ρ_vv), each [..., 1] (or broadcastable to [..., 3]).
+        uv: (azimuth, elevation), [..., 2].
+    """
+    r, r_u, r_v, r_uu, r_uv, r_vv = rho_jet
+    d = direction_jet(uv)
+    return SurfaceJet(
+        c=r * d.c,
+        c_u=r_u * d.c + r * d.c_u,
+        c_v=r_v * d.c + r * d.c_v,
+        c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
+        c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
+        c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
+    )
+
+
 def direction_parameters(n: np.ndarray) -> np.ndarray:
     """Inverse of the direction chart: (azimuth, elevation) of n, [..., 3] -> [..., 2]."""
     # atan2 rather than arcsin(n_z): arcsin loses half the digits near the poles (|n_z| → 1).

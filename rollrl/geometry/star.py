@@ -28,7 +28,7 @@ import numpy as np
 
 from rollrl._validation import as_array, positive
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
-from rollrl.geometry.analytic import direction_jet
+from rollrl.geometry.analytic import radial_jet
 from rollrl.geometry.harmonics import (
     degree_from_count,
     harmonic_series,
@@ -221,16 +221,7 @@ class StarSurface(Surface):
     def jet(self, uv) -> SurfaceJet:
         """Point and partials of c = ρ d at α = uv ([..., 2]), each [..., 3] (body frame)."""
         uv = as_array("uv", uv, (2,))
-        r, r_u, r_v, r_uu, r_uv, r_vv = (x[..., None] for x in self.radius_jet(uv))
-        d = direction_jet(uv)
-        return SurfaceJet(
-            c=r * d.c,
-            c_u=r_u * d.c + r * d.c_u,
-            c_v=r_v * d.c + r * d.c_v,
-            c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
-            c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
-            c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
-        )
+        return radial_jet([x[..., None] for x in self.radius_jet(uv)], uv)
 
     def convexity_check(self, n_grid: int | None = None) -> ConvexityReport:
         """Principal curvatures on an n_grid × 2 n_grid grid (Gauss–Legendre in sin v, uniform u).
