@@ -19,7 +19,12 @@ def main(argv: list[str] | None = None) -> int:
             "(policy.pt, normalization.npz), metrics.csv, TensorBoard logs (tb/), checkpoints "
             "and metadata.json; while training it is named ….partial."
         ),
-        epilog="Example: python train.py --config configs/quickstart.yaml --seed 1 --out runs",
+        epilog=(
+            "Examples: python train.py --config configs/quickstart.yaml --seed 1 --out runs | "
+            "a sweep (Ray Tune, `pip install -e .[sweep]`): python train.py --config "
+            "configs/plateball.yaml --seeds 0 1 2 --set 'ppo.learning_rate=[1e-4,3e-4]' "
+            "writes OUT/NAME-sweep with sweep.json, sweep.md (mean ± std over seeds), sweep.png"
+        ),
     )
     parser.add_argument("--config", help="YAML experiment config (see configs/)")
     parser.add_argument("--seed", type=int, help="override train.seed")
@@ -27,6 +32,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", metavar="DIR", help="continue an interrupted run folder")
     parser.add_argument("--timesteps", type=int, help="override train.total_timesteps")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep = parser.add_argument_group(
+        "sweeps (Ray Tune; any of these makes the run a sweep of grid points × seeds)"
+    )
+    sweep.add_argument("--seeds", type=int, nargs="+", metavar="N", help="seeds of the sweep")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUES",
+        help="override a dotted config key; a YAML list is a grid axis "
+        "(e.g. ppo.learning_rate=[1e-4,3e-4], env.kwargs.shape_degree=[0,4]); repeatable",
+    )
+    sweep.add_argument(
+        "--ray-address",
+        metavar="ADDR",
+        help="run the trials on this Ray cluster (e.g. auto, ray://host:10001); "
+        "default: a local Ray on this machine",
+    )
+    sweep.add_argument(
+        "--cpus-per-trial", type=float, default=1.0, help="CPUs per trial (default: 1)"
+    )
     args = parser.parse_args(argv)
 
     from rollrl.errors import RollrlError
@@ -34,6 +60,13 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.config and not args.resume:
         parser.error("give --config FILE (or --resume DIR)")
+    command = " ".join(["python", "train.py", *(argv or sys.argv[1:])])
+    if args.seeds or args.set or args.ray_address:
+        if args.resume or args.seed is not None:
+            parser.error("a sweep (--seeds/--set/--ray-address) takes neither --resume nor --seed")
+        if not args.config:
+            parser.error("a sweep needs --config FILE")
+        return _sweep(args, command)
     try:
         cfg = load_config(args.config) if args.config else None
         if cfg is not None and (args.seed is not None or args.timesteps is not None):
@@ -49,12 +82,42 @@ def main(argv: list[str] | None = None) -> int:
             args.out,
             resume=args.resume,
             progress=not args.no_progress,
-            command=" ".join(["python", "train.py", *(argv or sys.argv[1:])]),
+            command=command,
         )
     except RollrlError as exc:
         print(f"train.py: error: {exc}", file=sys.stderr)
         return 2
     print(f"run folder: {run}")
+    return 0
+
+
+def _sweep(args, command: str) -> int:
+    from rollrl.errors import RollrlError
+    from rollrl.training import load_config
+    from rollrl.training.sweep import apply_overrides, parse_override, sweep
+
+    try:
+        cfg = load_config(args.config)
+        if args.timesteps is not None:
+            cfg = apply_overrides(cfg, {"train.total_timesteps": args.timesteps})
+        grid = dict(parse_override(item) for item in args.set)
+        result = sweep(
+            cfg,
+            args.out,
+            seeds=args.seeds or [cfg.train.seed],
+            grid=grid,
+            address=args.ray_address,
+            cpus_per_trial=args.cpus_per_trial,
+            command=command,
+        )
+    except ImportError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
+    except RollrlError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
+    print((result.folder / "sweep.md").read_text())
+    print(f"sweep folder: {result.folder}")
     return 0
 
 

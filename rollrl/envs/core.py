@@ -25,6 +25,7 @@ observation then; the reward, success and ``info`` use the truth.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -271,6 +272,23 @@ class RollingCore:
         self.est_error = np.zeros(B)
         self.E = eye.copy()  # E = ΔR_g R̂ᵀ, what the observation sees
         self.q_E = np.tile([1.0, 0.0, 0.0, 0.0], (B, 1))
+
+    def set_task(self, **changes) -> TaskConfig:
+        """Change task settings of every sub-env from the next reset on (e.g. a curriculum).
+
+        Only the reset distribution and success settings may change (``goal_max_angle``,
+        ``success_threshold``); the observation layout stays as built.  Returns the new task.
+
+        Raises:
+            InvalidInputError: an unknown or unchangeable field, or an invalid value.
+        """
+        allowed = ("goal_max_angle", "success_threshold")
+        bad = sorted(set(changes) - set(allowed))
+        if bad:
+            raise InvalidInputError(f"set_task: {bad[0]!r} cannot change during a run "
+                                    f"(changeable: {', '.join(allowed)})")
+        self.task = dataclasses.replace(self.task, **changes)
+        return self.task
 
     # -- observation layout ------------------------------------------------------------------------
     def _layout(self) -> ObservationLayout:

@@ -181,6 +181,10 @@ class RollingVecEnv(VecEnv):
     def close(self) -> None:
         """Nothing to release."""
 
+    def set_task(self, **changes):
+        """Change task settings from the next reset on (:meth:`RollingCore.set_task`)."""
+        return self.core.set_task(**changes)
+
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         """An attribute of the (shared) env settings, once per sub-env in ``indices``."""
         n = len(self._get_indices(indices))

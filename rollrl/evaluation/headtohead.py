@@ -87,10 +87,13 @@ def run_contender(
         t_episode = time.perf_counter()
         decision, worst, steps = 0.0, 0.0, 0
         errors = [float(info["orientation_error"])]
-        done = False
+        done, state, first = False, None, True
         while not done:
             t0 = time.perf_counter()
-            action, _ = policy.predict(obs, deterministic=True)
+            action, state = policy.predict(
+                obs, state=state, episode_start=np.array([first]), deterministic=True
+            )
+            first = False
             dt_decision = time.perf_counter() - t0
             decision += dt_decision
             worst = max(worst, dt_decision)

@@ -41,11 +41,21 @@ class AgentPolicy:
             return obs
         return np.clip((obs - self._mean) / np.sqrt(self._var + self._eps), -self._clip, self._clip)
 
+    @property
+    def recurrent(self) -> bool:
+        """Whether the policy has memory (pass ``state`` and ``episode_start`` on)."""
+        return self.config.policy.recurrent
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """Action(s) for an observation [obs_dim] or a batch [B, obs_dim]; SB3's signature."""
+        """Action(s) for an observation [obs_dim] or a batch [B, obs_dim]; SB3's signature.
+
+        ``state`` is the LSTM state of a recurrent policy (None at the first step: SB3 starts it
+        at zero) and ``episode_start`` ([B] bool) resets it; feed-forward policies ignore both.
+        """
         obs = self.normalize(np.asarray(observation, dtype=np.float32))
-        action, _ = self.model.predict(obs, deterministic=deterministic)
-        return action, state
+        return self.model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
 
 
 def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:

@@ -13,6 +13,8 @@ Sections (every field documented on its dataclass):
 - ``ppo``: :class:`PPOConfig` (stable-baselines3 PPO hyperparameters)
 - ``train``: :class:`TrainConfig` (steps, envs, seed, evaluation and checkpoint periods)
 - ``eval``: :class:`EvalConfig` (the suite and contenders of ``eval.py``)
+- ``curriculum``: :class:`CurriculumConfig` (an optional schedule of a task setting)
+- ``imitation``: :class:`ImitationConfig` (optional cloning of the planner before PPO)
 """
 
 from __future__ import annotations
@@ -52,6 +54,10 @@ class PolicyConfig:
     """Hidden layer sizes, shared by the policy and the value networks."""
     activation: str = "tanh"
     """Activation: tanh or relu."""
+    recurrent: bool = False
+    """An LSTM policy (sb3-contrib's RecurrentPPO, actor and critic LSTMs) before the MLP."""
+    lstm_hidden_size: int = 64
+    """LSTM state size, with ``recurrent``."""
 
     def __post_init__(self):
         _check(
@@ -60,6 +66,8 @@ class PolicyConfig:
             "tanh or relu",
             self.activation,
         )
+        _check(self.lstm_hidden_size >= 1, "policy.lstm_hidden_size", "≥ 1",
+               self.lstm_hidden_size)
         _check(
             all(int(n) > 0 for n in self.net_arch),
             "policy.net_arch",
@@ -133,6 +141,80 @@ class TrainConfig:
         _check(self.torch_threads >= 1, "train.torch_threads", "≥ 1", self.torch_threads)
 
 
+CURRICULUM_FIELDS = ("goal_max_angle", "success_threshold")
+"""Task settings a curriculum may schedule (they change the reset distribution or success)."""
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """A linear schedule of one task setting during training (off when ``field`` is empty).
+
+    The training envs use ``start`` at step 0, moving linearly to ``end`` at step ``steps``;
+    from then on the env's own configured value (``env.kwargs``, e.g. goal_max_angle None:
+    goals uniform on SO(3)).  Periodic evaluation always uses the configured task.
+    """
+
+    field: str = ""
+    """The scheduled setting: goal_max_angle or success_threshold; "" for no curriculum."""
+    start: float = 0.0
+    """Value at step 0."""
+    end: float = 0.0
+    """Value reached at step ``steps`` (then the configured value takes over)."""
+    steps: int = 0
+    """Length of the schedule in environment steps."""
+
+    def __post_init__(self):
+        if not self.field:
+            return
+        _check(self.field in CURRICULUM_FIELDS, "curriculum.field",
+               f"one of {', '.join(CURRICULUM_FIELDS)} (or empty)", self.field)
+        _check(self.start > 0, "curriculum.start", "> 0", self.start)
+        _check(self.end > 0, "curriculum.end", "> 0", self.end)
+        _check(self.steps >= 1, "curriculum.steps", "≥ 1", self.steps)
+
+    def value(self, timesteps: int, configured):
+        """The setting at ``timesteps``: the schedule, then ``configured``."""
+        if timesteps >= self.steps:
+            return configured
+        return self.start + (self.end - self.start) * timesteps / self.steps
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """Behaviour cloning of the in-env planner before PPO (off when ``demo_steps`` is 0).
+
+    See :mod:`rollrl.training.imitation`.  Only for envs with a planner option (the rolling
+    envs).
+    """
+
+    demo_steps: int = 0
+    """Demonstration env steps (summed over envs); 0: no imitation."""
+    n_envs: int = 64
+    """Sub-envs collecting demonstrations."""
+    planner: dict[str, Any] = field(default_factory=lambda: {"method": "continuation"})
+    """The demonstrating planner: fields of rollrl.envs.PlannerConfig."""
+    epochs: int = 20
+    """Passes over the demonstrations."""
+    batch_size: int = 256
+    """Minibatch size."""
+    learning_rate: float = 1e-3
+    """Adam step size of the cloning."""
+
+    def __post_init__(self):
+        _check(self.demo_steps >= 0, "imitation.demo_steps", "≥ 0", self.demo_steps)
+        _check(self.n_envs >= 1, "imitation.n_envs", "≥ 1", self.n_envs)
+        _check(self.epochs >= 1, "imitation.epochs", "≥ 1", self.epochs)
+        _check(self.batch_size >= 1, "imitation.batch_size", "≥ 1", self.batch_size)
+        _check(self.learning_rate > 0, "imitation.learning_rate", "> 0", self.learning_rate)
+        if self.demo_steps:
+            from rollrl.envs.planner import PlannerConfig
+
+            try:
+                PlannerConfig.from_value(dict(self.planner))
+            except (TypeError, ValueError) as exc:
+                raise _Invalid(f"imitation.planner: {exc}") from None
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """Defaults of ``eval.py`` for checkpoints of this config."""
@@ -164,6 +246,10 @@ class ExperimentConfig:
     """The run."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Evaluation defaults."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """An optional training curriculum."""
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    """Optional behaviour cloning of the in-env planner before PPO."""
 
     def to_dict(self) -> dict[str, Any]:
         """A plain dict (YAML-serializable) of the resolved config."""

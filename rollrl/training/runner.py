@@ -20,12 +20,14 @@ its last checkpoint.  With the same seed on the CPU, the learning curve is ident
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import platform
 import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -131,11 +133,32 @@ def load_normalization(venv: VecEnv, path: Path) -> VecEnv:
     return norm
 
 
+def algorithm(cfg: ExperimentConfig) -> type[PPO]:
+    """PPO, or sb3-contrib's RecurrentPPO (an LSTM policy) when ``policy.recurrent``."""
+    if not cfg.policy.recurrent:
+        return PPO
+    try:
+        from sb3_contrib import RecurrentPPO
+    except ImportError as exc:
+        raise RunError(
+            "policy.recurrent needs sb3-contrib: `pip install sb3-contrib` (or -e .[dev])"
+        ) from exc
+    return RecurrentPPO
+
+
 def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO:
-    """A fresh PPO model for the config."""
+    """A fresh PPO (or RecurrentPPO) model for the config."""
     p = cfg.ppo
-    return PPO(
-        "MlpPolicy",
+    policy_kwargs: dict = {
+        "net_arch": list(cfg.policy.net_arch),
+        "activation_fn": ACTIVATIONS[cfg.policy.activation],
+    }
+    if cfg.policy.recurrent:
+        policy_kwargs.update(
+            lstm_hidden_size=cfg.policy.lstm_hidden_size, n_lstm_layers=1, enable_critic_lstm=True
+        )
+    return algorithm(cfg)(
+        "MlpLstmPolicy" if cfg.policy.recurrent else "MlpPolicy",
         venv,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps,
@@ -147,10 +170,7 @@ def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO
         ent_coef=p.ent_coef,
         vf_coef=p.vf_coef,
         max_grad_norm=p.max_grad_norm,
-        policy_kwargs={
-            "net_arch": list(cfg.policy.net_arch),
-            "activation_fn": ACTIVATIONS[cfg.policy.activation],
-        },
+        policy_kwargs=policy_kwargs,
         tensorboard_log=str(tb_dir) if tb_dir else None,
         seed=cfg.train.seed,
         device="cpu",
@@ -159,18 +179,22 @@ def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO
 
 
 def evaluate_policy_batched(predict, venv: VecEnv, episodes: int) -> dict[str, float]:
-    """Run ``predict(obs) -> actions`` on a vector env until ``episodes`` episodes end.
+    """Run a policy on a vector env until ``episodes`` episodes end.
 
+    ``predict(obs [B, obs_dim], state, episode_start [B] bool) -> (actions, state)`` is SB3's
+    ``predict`` convention (the state is the recurrent policies' memory; None otherwise).
     Returns success rate, median final orientation error (rad), median plate travel (m) and
     mean return over the first ``episodes`` finished episodes.
     """
     obs = venv.reset()
     n = venv.num_envs
     ret = np.zeros(n)
+    state, episode_start = None, np.ones(n, dtype=bool)
     done_eps: list[tuple[float, float, float, float]] = []
     while len(done_eps) < episodes:
-        actions = predict(obs)
+        actions, state = predict(obs, state, episode_start)
         obs, rewards, dones, infos = venv.step(actions)
+        episode_start = dones
         ret += rewards
         for i in np.flatnonzero(dones):
             info = infos[i]
@@ -193,28 +217,52 @@ def evaluate_policy_batched(predict, venv: VecEnv, episodes: int) -> dict[str, f
     }
 
 
+def _evaluation_env(cfg: ExperimentConfig) -> VecEnv:
+    """The held-out-goals env of periodic evaluation (raw observations)."""
+    raw = cfg.replace(train=dataclasses.replace(cfg.train, normalize_observations=False))
+    return make_training_env(
+        raw, seed=cfg.train.seed + EVAL_SEED_OFFSET, n_envs=min(64, cfg.train.eval_episodes)
+    )
+
+
+def _evaluate_model(model: PPO, cfg: ExperimentConfig) -> dict[str, float]:
+    """Evaluate the model's deterministic policy as the periodic evaluation does."""
+    train_env = model.get_env()
+    eval_env = _evaluation_env(cfg)
+
+    def predict(obs, state, episode_start):
+        if isinstance(train_env, VecNormalize):
+            obs = train_env.normalize_obs(obs)
+        return model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=True
+        )
+
+    try:
+        return evaluate_policy_batched(predict, eval_env, cfg.train.eval_episodes)
+    finally:
+        eval_env.close()
+
+
 class PeriodicEvaluation(BaseCallback):
     """Evaluate the deterministic policy on held-out goals; keep the best weights; log."""
 
-    def __init__(self, cfg: ExperimentConfig, run: Path, every: int):
+    def __init__(
+        self,
+        cfg: ExperimentConfig,
+        run: Path,
+        every: int,
+        on_evaluation: Callable[[dict[str, float]], None] | None = None,
+    ):
         super().__init__()
         self.cfg, self.run, self.every = cfg, run, int(every)
+        self.on_evaluation = on_evaluation
         self.next_at = self.every
         self.best = -np.inf
         self.eval_env: VecEnv | None = None
         self.metrics_path = run / "metrics.csv"
 
     def _init_callback(self) -> None:
-        n = min(64, self.cfg.train.eval_episodes)
-        self.eval_env = make_training_env(
-            self.cfg.replace(
-                train=self.cfg.train.__class__(
-                    **{**self.cfg.train.__dict__, "normalize_observations": False}
-                )
-            ),
-            seed=self.cfg.train.seed + EVAL_SEED_OFFSET,
-            n_envs=n,
-        )
+        self.eval_env = _evaluation_env(self.cfg)
         if self.metrics_path.exists():
             with open(self.metrics_path) as fh:
                 rows = list(csv.DictReader(fh))
@@ -226,10 +274,12 @@ class PeriodicEvaluation(BaseCallback):
         """One evaluation now; appends to metrics.csv."""
         train_env = self.model.get_env()
 
-        def predict(obs):
+        def predict(obs, state, episode_start):
             if isinstance(train_env, VecNormalize):
                 obs = train_env.normalize_obs(obs)
-            return self.model.predict(obs, deterministic=True)[0]
+            return self.model.predict(
+                obs, state=state, episode_start=episode_start, deterministic=True
+            )
 
         res = evaluate_policy_batched(predict, self.eval_env, self.cfg.train.eval_episodes)
         res = {"timesteps": int(self.num_timesteps), **res}
@@ -246,12 +296,52 @@ class PeriodicEvaluation(BaseCallback):
             self.best = res["success_rate"]
             torch.save(self.model.policy.state_dict(), self.run / "best_policy.pt")
             save_normalization(train_env, self.run / "best_normalization.npz")
+        if self.on_evaluation is not None:
+            self.on_evaluation(res)
         return res
 
     def _on_step(self) -> bool:
         if self.every and self.num_timesteps >= self.next_at:
             self.evaluate()
             self.next_at += self.every
+        return True
+
+
+class Curriculum(BaseCallback):
+    """Schedules one task setting of the training envs (:class:`CurriculumConfig`).
+
+    Set before every rollout from the step count alone, so a resumed run continues the schedule.
+    """
+
+    def __init__(self, cfg: ExperimentConfig):
+        super().__init__()
+        self.schedule = cfg.curriculum
+        self.configured = None
+        self.current = None
+
+    def _init_callback(self) -> None:
+        env = self.training_env.unwrapped
+        if not hasattr(env, "set_task"):
+            raise RunError(
+                f"curriculum.field {self.schedule.field!r}: the training env "
+                f"{type(env).__name__} has no task to schedule (only the rolling envs do)"
+            )
+        self.configured = getattr(env.core.task, self.schedule.field)
+        self._apply()
+
+    def _apply(self) -> None:
+        value = self.schedule.value(self.num_timesteps, self.configured)
+        if value != self.current:
+            self.training_env.unwrapped.set_task(**{self.schedule.field: value})
+            self.current = value
+        self.logger.record(
+            f"curriculum/{self.schedule.field}", np.nan if value is None else float(value)
+        )
+
+    def _on_rollout_start(self) -> None:
+        self._apply()
+
+    def _on_step(self) -> bool:
         return True
 
 
@@ -301,6 +391,7 @@ def train(
     resume: str | Path | None = None,
     progress: bool = True,
     command: str | None = None,
+    on_evaluation: Callable[[dict[str, float]], None] | None = None,
 ) -> Path:
     """Train a PPO agent; returns the finished run folder.
 
@@ -311,6 +402,8 @@ def train(
             its own config is used, ``cfg`` is ignored.
         progress: show a progress bar.
         command: the command line to record.
+        on_evaluation: called with each evaluation's metrics (periodic and final; the row
+            appended to metrics.csv), e.g. to report them to a sweep scheduler.
 
     Raises:
         RunError: a resume folder without a config or checkpoint.
@@ -361,13 +454,27 @@ def train(
             stats = np.load(norm, allow_pickle=False)
             venv.obs_rms.mean, venv.obs_rms.var = stats["mean"], stats["var"]
             venv.obs_rms.count = float(stats["count"])
-        model = PPO.load(ckpt, env=venv, device="cpu")  # unpickles SB3 data: trusted runs only
+        # Unpickles SB3 data: only a run folder this user's training wrote.
+        model = algorithm(cfg).load(ckpt, env=venv, device="cpu")
         model.tensorboard_log = str(run / "tb")
     else:
         model = build_model(cfg, venv, run / "tb")
+        if cfg.imitation.demo_steps and cfg.policy.recurrent:
+            raise RunError("imitation with policy.recurrent is not supported: clone a "
+                           "feed-forward policy (policy.recurrent: false)")
+        if cfg.imitation.demo_steps:
+            from rollrl.training.imitation import pretrain
+
+            meta["imitation"] = pretrain(model, cfg, cfg.train.seed)
+            meta["imitation"]["cloned_policy_eval"] = _evaluate_model(model, cfg)
+            (run / "metadata.json").write_text(json.dumps(meta, indent=2))
     ckpt_cb = Checkpoints(run, cfg.train.checkpoint_every)
-    eval_cb = PeriodicEvaluation(cfg, run, cfg.train.eval_every)
-    callbacks = [ckpt_cb, eval_cb] + ([ProgressBarCallback()] if progress else [])
+    eval_cb = PeriodicEvaluation(cfg, run, cfg.train.eval_every, on_evaluation)
+    callbacks: list[BaseCallback] = [ckpt_cb, eval_cb]
+    if cfg.curriculum.field:
+        callbacks.append(Curriculum(cfg))
+    if progress:
+        callbacks.append(ProgressBarCallback())
     remaining = cfg.train.total_timesteps - model.num_timesteps
     if remaining > 0:
         model.learn(
