@@ -28,6 +28,7 @@ from rollrl.envs import (
 )
 from rollrl.envs.objects import MIN_CONVEXITY, SPLITS
 from rollrl.envs.task import TaskConfig
+from rollrl.envs.vector import ENV_CLASSES
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import Ellipsoid
 from rollrl.geometry.so3 import geodesic_angle, matrix_to_quat, random_rotations
@@ -39,6 +40,7 @@ CASES = [
     ("rollrl/PlateBall-v0", {"position_goal": True, "goal_max_angle": 1.0}),
     ("rollrl/PlateRoll-v0", {}),
     ("rollrl/PlateRoll-v0", {"privileged": True, "object_set": "star"}),
+    ("rollrl/PlateRoll-v0", {"shape_degree": 0}),
     ("rollrl/PlateRoll-v0", {"sensor_noise": {"force_std": 0.02, "torque_std": 2e-4},
                              "position_goal": True}),
     ("rollrl/PlateRollMuJoCo-v0", {"object_set": "ellipsoids"}),
@@ -76,7 +78,7 @@ def test_registered():
         assert env_id in gym.registry
         spec = gym.registry[env_id]
         assert isinstance(spec.entry_point, str)
-        assert isinstance(spec.vector_entry_point, str) == ("MuJoCo" not in env_id)
+        assert isinstance(spec.vector_entry_point, str) == (env_id in ENV_CLASSES)
     with pytest.raises(InvalidInputError, match="no batched vector env"):
         make_vec_env("rollrl/PlateRollMuJoCo-v0", 2)
 
@@ -245,6 +247,7 @@ def test_bad_actions():
         ("rollrl/PlateBall-v0", {"planner": "rrt"}, "planner"),
         ("rollrl/PlateBall-v0", {"render_mode": "human"}, "render_mode"),
         ("rollrl/PlateRoll-v0", {"sensor_noise": {"force": 1.0}}, "sensor_noise"),
+        ("rollrl/PlateRoll-v0", {"shape_degree": 11}, r"shape_degree must be in \[0, 10\]"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*render_mode.*:UserWarning")

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rollrl.dynamics.plates_forces import contact_axis_ratio
 from rollrl.envs import _streams
 from rollrl.envs.objects import RollingObject
 from rollrl.envs.physics import GripperPhysics
@@ -55,7 +56,8 @@ class SensingConfig:
     """Settings of the sensing observations (PlateRoll without ``privileged``)."""
 
     shape_degree: int = 4
-    """Degree N of the reconstructed (and observed) ρ: (N + 1)² coefficients."""
+    """Degree N of the reconstructed (and observed) ρ: (N + 1)² coefficients (0: the size
+    only, a sphere of the mean sample radius)."""
     shape_lambda: float = 1e-7
     """Regularization λ of the streaming fit (DESIGN §3.7; m = 2 penalty)."""
     shape_every: int = 10
@@ -67,8 +69,8 @@ class SensingConfig:
     """Angular radius (rad) within which a sample covers a direction."""
 
     def __post_init__(self):
-        if not 1 <= int(self.shape_degree) <= 10:
-            raise InvalidInputError(f"shape_degree must be in [1, 10], got {self.shape_degree}")
+        if not 0 <= int(self.shape_degree) <= 10:
+            raise InvalidInputError(f"shape_degree must be in [0, 10], got {self.shape_degree}")
         if not self.shape_lambda >= 0:
             raise InvalidInputError(f"shape_lambda must be ≥ 0, got {self.shape_lambda}")
         if int(self.shape_every) < 1:
@@ -577,7 +579,7 @@ class RollingCore:
                 success &= self._position_error() < self.task.position_threshold
             singular = self.physics.singular()
             pos_err = self._position_error()
-        _, c_bot = self.physics.contacts()
+        c_top, c_bot = self.physics.contacts()
         info = {
             "orientation": self.physics.orientation(),
             "goal_orientation": self.q_goal.copy(),
@@ -586,6 +588,7 @@ class RollingCore:
             "plate_travel": self.travel.copy(),
             "object_position": self.physics.position(),
             "contact_position": c_bot[:, :2].copy(),
+            "friction_ratio": contact_axis_ratio(c_top, c_bot, strict=False),
             "steps": self.t.copy(),
             "singular": singular.copy(),
         }

@@ -119,7 +119,8 @@ class PlateRollEnv(RollingEnv):
     ## Info
 
     As `PlateBall-v0` (`orientation`, `goal_orientation`, `orientation_error`, `is_success`,
-    `plate_travel`, `object_position`, `contact_position`, `steps`, `singular`, reward terms),
+    `plate_travel`, `object_position`, `contact_position`, `friction_ratio`, `steps`,
+    `singular`, reward terms),
     plus `object` (index in the set); with sensing `estimated_orientation_error` (rad) and
     `coverage`.
 
@@ -135,7 +136,7 @@ class PlateRollEnv(RollingEnv):
     | `goal_position_radius`, `reward`, `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |
     | `length_scale` | 0.03 | ℓ, m |
-    | `shape_degree` | 4 | degree N of the observed shape |
+    | `shape_degree` | 4 | degree N of the observed shape (0: its size only) |
     | `shape_lambda` | 1e-7 | λ of the streaming fit |
     | `shape_every` | 10 | steps between refits |
     | `sensor_noise` | None | :class:`~rollrl.sensing.SensorNoise` or a dict of its fields |
