@@ -88,9 +88,10 @@ class PlateBallEnv(RollingEnv):
 
     `orientation`, `goal_orientation` (ground truth (w, x, y, z)), `orientation_error` (θ,
     rad), `is_success`, `plate_travel` (cumulative upper-plate path, m), `object_position`
-    (centre, m), `contact_position` (lower contact (x, y), m), `steps`, `singular`, the reward
-    terms, and `goal_position`, `position_error` (m) with a position goal, `planner_action`
-    with a planner.
+    (centre, m), `contact_position` (lower contact (x, y), m), `friction_ratio` (|d_xy|/d_z,
+    the quasi-static tangential/normal force ratio at the plates, to compare with μ), `steps`,
+    `singular`, the reward terms, and `goal_position`, `position_error` (m) with a position
+    goal, `planner_action` with a planner.
 
     ## Arguments
 

@@ -3,6 +3,7 @@
 from rollrl.planning.bases import ControlBasis, FourierBasis, PiecewiseConstantBasis
 from rollrl.planning.continuation import ContinuationConfig, ContinuationPlanner
 from rollrl.planning.endpoint import EndpointMap
+from rollrl.planning.feasibility import GraspSpec, plan_friction_margin, plan_friction_report
 from rollrl.planning.goals import OrientationContactGoal, OrientationGoal
 from rollrl.planning.plan import Plan
 from rollrl.planning.policy import PlannerPolicy
@@ -14,10 +15,13 @@ __all__ = [
     "ControlBasis",
     "EndpointMap",
     "FourierBasis",
+    "GraspSpec",
     "OrientationContactGoal",
     "OrientationGoal",
     "PiecewiseConstantBasis",
     "Plan",
     "PlannerPolicy",
     "ShootingPlanner",
+    "plan_friction_margin",
+    "plan_friction_report",
 ]

@@ -14,6 +14,13 @@ rotations are only horizontal) λ receives a random perturbation, the seed's rem
 ill-conditioned the steps are damped (Levenberg–Marquardt, Jᵀ(JJᵀ + μ²I)⁻¹).  A final Newton
 refinement drives |r| below the tolerance, then null-space steps −(I − J⁺J)λ lower the energy
 (shorter plate paths) while Newton keeps r = 0.  Success is decided by a fresh rollout.
+
+Force feasibility (optional, ``grasp``): the quasi-static plate forces along the predicted
+trajectory are checked against the friction cone (:mod:`rollrl.planning.feasibility`) and
+reported in ``plan.diagnostics`` (``friction_margin`` = min over the plan of μ − tangential/normal,
+``friction_ratio_max``, ``friction_feasible``, ...); with ``grasp.enforce`` a converged path whose
+margin is negative is rejected and the path restarted from a new guess, and a plan that stays
+infeasible is returned with ``success = False``.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollrl._validation import as_array
+from rollrl.dynamics.plates_forces import GraspSpec, friction_report
 from rollrl.errors import InvalidInputError, RollrlError
 from rollrl.planning.endpoint import EndpointMap
 from rollrl.planning.plan import Plan
@@ -90,16 +98,30 @@ class ContinuationPlanner:
         endpoint_map: the system, basis and execution grid.
         config: tolerances and step control.
         seed: seed of the random initial guess and perturbations (plans are reproducible).
+        grasp: optional grasp force, friction and weight: report (and, with
+            ``grasp.enforce``, enforce) the friction cone along the plan (module doc).
     """
 
     name = "continuation"
 
     def __init__(
-        self, endpoint_map: EndpointMap, config: ContinuationConfig | None = None, seed: int = 0
+        self,
+        endpoint_map: EndpointMap,
+        config: ContinuationConfig | None = None,
+        seed: int = 0,
+        grasp: GraspSpec | None = None,
     ):
         self.emap = endpoint_map
         self.config = config or ContinuationConfig()
         self.seed = seed
+        if grasp is not None and not (
+            hasattr(endpoint_map.system, "contacts") or hasattr(endpoint_map.system, "radius")
+        ):
+            raise InvalidInputError(
+                f"grasp: the friction check needs a plates model, got "
+                f"{type(endpoint_map.system).__name__}"
+            )
+        self.grasp = grasp
         phi = endpoint_map._phi
         m = endpoint_map.basis.n_inputs
         gram = endpoint_map.dt * (phi.T @ phi)  # ∫ φ_i φ_j dt on the grid
@@ -111,7 +133,7 @@ class ContinuationPlanner:
 
     def with_endpoint_map(self, endpoint_map: EndpointMap) -> ContinuationPlanner:
         """The same planner (config, seed) on another endpoint map (e.g. a shorter horizon)."""
-        return type(self)(endpoint_map, self.config, self.seed)
+        return type(self)(endpoint_map, self.config, self.seed, self.grasp)
 
     # -- linear algebra --------------------------------------------------------------------
     def _solve(self, J: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, float]:
@@ -234,6 +256,11 @@ class ContinuationPlanner:
             attempt_start[0] = stats["jacobian_evals"]
             try:
                 lam = lift(lam)
+                if self.grasp is not None and self.grasp.enforce:
+                    fr = friction_report(emap.system, emap.trajectory(x0, lam[None])[:, 0],
+                                         self.grasp)
+                    if not fr.feasible:
+                        raise _Failure(_friction_reason(fr, emap.dt))
                 reason = "converged"
                 break
             except _Budget as exc:
@@ -254,6 +281,11 @@ class ContinuationPlanner:
         if reason == "converged" and not success:
             reason = f"final residual {res:.3g} ≥ tol {cfg.tol:g}"
         controls = emap.grid_controls(lam[None])[:, 0]
+        if self.grasp is not None:
+            fr = friction_report(emap.system, traj, self.grasp)
+            stats.update(fr.summary())
+            if self.grasp.enforce and success and not fr.feasible:
+                success, reason = False, _friction_reason(fr, emap.dt)
         stats.update(
             wall_time=time.perf_counter() - t_start,
             plate_travel=float(np.sum(np.linalg.norm(controls[:, :2], axis=-1)) * emap.dt),
@@ -308,3 +340,11 @@ class ContinuationPlanner:
 
 class _Failure(RollrlError):
     """Internal: a diagnosed planner failure (becomes Plan.reason)."""
+
+
+def _friction_reason(fr, dt: float) -> str:
+    k = fr.worst_step
+    return (
+        f"friction cone violated: tangential/normal = {fr.mu - fr.min_margin:.3g} > μ = "
+        f"{fr.mu:g} at t = {k * dt:.3g} s (step {k})"
+    )

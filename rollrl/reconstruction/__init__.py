@@ -9,6 +9,8 @@
   environment (add every step, solve on demand).
 - :func:`fit_quadric`, :class:`RecursiveQuadricFit`: the quadric P(X)ᵀβ = 1 by batch or
   recursive least squares, as a :class:`FittedEllipsoid` or a StarSurface.
+- :class:`RecursiveLeastSquares`: the sequential least squares of any model linear in its
+  parameters (seed 001 eqs. 33–34), shared by the quadric fit and rollrl.dynamics.
 - :func:`shape_errors`: radial, Chamfer, normal, curvature, support and volume errors against a
   known surface.
 - :func:`export_mesh`, :func:`write_obj`, :func:`write_stl`, :func:`check_convexity`: meshes for
@@ -27,6 +29,7 @@ from rollrl.reconstruction.harmonic_fit import (
     fit_star_surface,
     penalty_weights,
 )
+from rollrl.reconstruction.least_squares import RecursiveLeastSquares
 from rollrl.reconstruction.metrics import ShapeErrors, shape_errors
 from rollrl.reconstruction.quadric import (
     FittedEllipsoid,
@@ -51,6 +54,7 @@ __all__ = [
     "QuadricFit",
     "ReconstructedSurface",
     "ReconstructionWarning",
+    "RecursiveLeastSquares",
     "RecursiveQuadricFit",
     "SHBatchSolution",
     "SHFit",

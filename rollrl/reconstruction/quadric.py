@@ -18,9 +18,10 @@ Notation (DESIGN §3.7, seed 001 eqs. 32–34):
 Points are scaled by a length L (their RMS radius) before the fit, X' = X/L, so the features
 are of order one; β' of the scaled problem maps back by β_quadratic = β'/L², β_linear = β'/L.
 
-Recursive least squares (:class:`RecursiveQuadricFit`): once the first well-conditioned batch
-is solved exactly, each new batch Φ [k, 9] updates the estimate and the covariance
-P = (MᵀM)⁻¹ by the Woodbury identity, K = P Φᵀ (I + Φ P Φᵀ)⁻¹, β ← β + K (1 − Φ β),
+Recursive least squares (:class:`RecursiveQuadricFit`, on the shared
+:class:`~rollrl.reconstruction.least_squares.RecursiveLeastSquares`): once the first
+well-conditioned batch is solved exactly, each new batch Φ [k, 9] updates the estimate and the
+covariance P = (MᵀM)⁻¹ by the Woodbury identity, K = P Φᵀ (I + Φ P Φᵀ)⁻¹, β ← β + K (1 − Φ β),
 P ← P − K Φ P: O(81 k + k³) work, the estimate after every batch, and exactly the batch least
 squares of all samples so far.
 """
@@ -36,6 +37,7 @@ from rollrl.errors import InvalidInputError, NonConvexSurfaceError
 from rollrl.geometry.analytic import direction_jet, direction_parameters
 from rollrl.geometry.star import StarSurface
 from rollrl.geometry.surface import Surface, SurfaceJet
+from rollrl.reconstruction.least_squares import RecursiveLeastSquares
 from rollrl.reconstruction.samples import to_spherical
 
 FEATURE_NAMES = ("x²", "y²", "z²", "xy", "yz", "zx", "x", "y", "z")
@@ -253,11 +255,14 @@ class RecursiveQuadricFit:
     def __init__(self, scale: float | None = None):
         self.scale = None if scale is None else float(scale)
         self.n_samples = 0
-        self._MtM = np.zeros((9, 9))  # information form until the first solve
-        self._MtN = np.zeros(9)
-        self._sum_r2 = 0.0  # Σ (Q(X_i) − 1)² of the scaled problem, updated recursively
-        self._beta: np.ndarray | None = None  # scaled β'
-        self._P: np.ndarray | None = None  # (MᵀM)⁻¹ of the scaled problem
+        # The shared sequential least squares (rows P(X')ᵀ, targets 1) of the scaled problem.
+        self._rls = RecursiveLeastSquares(
+            9,
+            start_condition=_RLS_START_CONDITION,
+            max_condition=_MAX_CONDITION,
+            name="RecursiveQuadricFit",
+            ill_posed_message=_singular_message,
+        )
 
     def add(self, points) -> None:
         """Add a batch of body-frame contact points [k, 3] (or one point [3]).
@@ -275,32 +280,7 @@ class RecursiveQuadricFit:
             self.scale = float(np.sqrt(np.mean(s.rho**2)))
         Phi = quadric_features(s.points / self.scale)
         self.n_samples += Phi.shape[0]
-        if self._P is None:
-            self._MtM += Phi.T @ Phi
-            self._MtN += Phi.sum(axis=0)
-            self._sum_r2 += float(Phi.shape[0])  # Σ N_i² with β = 0, corrected at the solve
-            if self.n_samples >= 9:
-                evals = np.linalg.eigvalsh(self._MtM)
-                if evals[0] * _RLS_START_CONDITION > evals[-1]:
-                    self._beta, _ = _solve_scaled(self._MtM, self._MtN)
-                    self._P = np.linalg.inv(self._MtM)
-                    self._P = 0.5 * (self._P + self._P.T)
-                    # RSS = NᵀN − βᵀMᵀN at the least-squares solution.
-                    self._sum_r2 = max(self._sum_r2 - float(self._beta @ self._MtN), 0.0)
-            return
-        # Block RLS (Woodbury): exact continuation of the least-squares solution.
-        P, beta = self._P, self._beta
-        e = 1.0 - Phi @ beta  # innovations
-        PPhi = P @ Phi.T  # [9, k]
-        S = np.eye(Phi.shape[0]) + Phi @ PPhi
-        cho = scipy.linalg.cho_factor(S)
-        K = scipy.linalg.cho_solve(cho, PPhi.T).T  # [9, k]
-        self._beta = beta + K @ e
-        P = P - K @ PPhi.T
-        self._P = 0.5 * (P + P.T)
-        self._sum_r2 += float(e @ scipy.linalg.cho_solve(cho, e))
-        self._MtM += Phi.T @ Phi  # kept for the condition number only
-        self._MtN += Phi.sum(axis=0)
+        self._rls.add(Phi, np.ones(Phi.shape[0]))
 
     def estimate(self) -> QuadricFit:
         """The current least-squares quadric.
@@ -312,23 +292,13 @@ class RecursiveQuadricFit:
             raise InvalidInputError(
                 f"RecursiveQuadricFit: a quadric needs at least 9 points, got {self.n_samples}"
             )
-        if self._beta is None:  # still in information form: solve it (raises if ill-posed)
-            beta, _ = _solve_scaled(self._MtM, self._MtN)
-            rss = max(self._sum_r2 - float(beta @ self._MtN), 0.0)
-            return QuadricFit.from_beta(
-                _unscale(beta, self.scale),  # type: ignore[arg-type]
-                self.n_samples,
-                float(np.sqrt(rss / self.n_samples)),
-                _solve_scaled(self._MtM, self._MtN)[1],
-            )
-        evals = np.linalg.eigvalsh(self._MtM)
-        cond = float(evals[-1] / evals[0]) if evals[0] > 0 else np.inf
-        rms = float(np.sqrt(self._sum_r2 / self.n_samples))
+        beta = self._rls.solution()
+        rms = float(np.sqrt(self._rls.rss() / self.n_samples))
         return QuadricFit.from_beta(
-            _unscale(self._beta, self.scale),
+            _unscale(beta, self.scale),  # type: ignore[arg-type]
             self.n_samples,
             rms,
-            cond,  # type: ignore[arg-type]
+            self._rls.condition,
         )
 
     def surface(self, name: str | None = None) -> FittedEllipsoid:
