@@ -1,31 +1,12 @@
 """Ray Tune sweeps (multi-seed, grids): trials equal plain runs, mean ± std is right."""
 
 import json
-import pathlib
 
 import numpy as np
 import pytest
 
 from rollrl.training import ConfigError, load_config, train
 from rollrl.training.sweep import apply_overrides, parse_override
-
-CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
-
-TINY = """
-inherit: {base}
-name: tiny
-policy: {{net_arch: [16, 16]}}
-ppo: {{n_steps: 16, batch_size: 128, n_epochs: 2}}
-train: {{total_timesteps: 2048, n_envs: 16, eval_every: 1024, eval_episodes: 8,
-        checkpoint_every: 1024}}
-"""
-
-
-@pytest.fixture
-def tiny_path(tmp_path):
-    path = tmp_path / "tiny.yaml"
-    path.write_text(TINY.format(base=CONFIGS / "plateball.yaml"))
-    return path
 
 
 def test_overrides_are_validated_and_name_the_key(tiny_path):

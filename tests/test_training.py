@@ -13,22 +13,10 @@ from rollrl.training import ConfigError, RunError, load_agent, load_config, trai
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 
-TINY = """
-inherit: {base}
-name: tiny
-policy: {{net_arch: [16, 16]}}
-ppo: {{n_steps: 16, batch_size: 128, n_epochs: 2}}
-train: {{total_timesteps: 2048, n_envs: 16, eval_every: 1024, eval_episodes: 8,
-        checkpoint_every: 1024}}
-eval: {{episodes: 3, compare: [random]}}
-"""
-
 
 @pytest.fixture
-def tiny_config(tmp_path):
-    path = tmp_path / "tiny.yaml"
-    path.write_text(TINY.format(base=CONFIGS / "plateball.yaml"))
-    return load_config(path)
+def tiny_config(tiny_path):
+    return load_config(tiny_path)
 
 
 def _write(tmp_path, text, name="c.yaml"):
