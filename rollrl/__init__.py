@@ -12,6 +12,8 @@ def _register_envs() -> None:
         "rollrl/PlateRoll-v0": ("plate_roll:PlateRollEnv", "rollrl.envs.vector:plate_roll_vector"),
         # MuJoCo simulates one gripper per model: no batched vector form.
         "rollrl/PlateRollMuJoCo-v0": ("plate_roll:PlateRollMuJoCoEnv", None),
+        # One part per env (a Python step): gymnasium.make_vec falls back to SyncVectorEnv.
+        "rollrl/PolyRoll-v0": ("poly_roll:PolyRollEnv", None),
     }
     for env_id, (entry, vector) in envs.items():
         if env_id not in gymnasium.registry:

@@ -46,3 +46,10 @@ def positive(name: str, value: float) -> float:
     if not np.isfinite(v) or v <= 0.0:
         raise InvalidInputError(f"{name} must be a positive finite number, got {value!r}")
     return v
+
+
+def integer(name: str, value, minimum: int = 0) -> int:
+    """Return ``value`` as an int, raising unless it is an integer (not a bool) ≥ ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise InvalidInputError(f"{name} must be an integer ≥ {minimum}, got {value!r}")
+    return int(value)

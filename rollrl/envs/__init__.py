@@ -5,6 +5,7 @@
 | ``rollrl/PlateBall-v0`` | :class:`PlateBallEnv` | reorient a sphere | plate–ball |
 | ``rollrl/PlateRoll-v0`` | :class:`PlateRollEnv` | an unknown convex body | plates model |
 | ``rollrl/PlateRollMuJoCo-v0`` | :class:`PlateRollMuJoCoEnv` | the same | MuJoCo |
+| ``rollrl/PolyRoll-v0`` | :class:`PolyRollEnv` | tip a polyhedral part to a goal | exact rolls |
 
 ``import rollrl`` registers them with gymnasium (string entry points: nothing here is imported
 until an env is made).  :func:`make_vec_env` gives the batched SB3 ``VecEnv`` and
@@ -20,6 +21,7 @@ from rollrl.envs.physics import AnalyticPhysics, GripperPhysics, MuJoCoPhysics
 from rollrl.envs.planner import EnvPlannerPolicy, PlannerConfig, planner_policy
 from rollrl.envs.plate_ball import PlateBallEnv
 from rollrl.envs.plate_roll import PlateRollEnv, PlateRollMuJoCoEnv
+from rollrl.envs.poly_roll import PolyRollEnv, TippingPolicy, poly_object_set
 from rollrl.envs.task import ObservationLayout, RewardWeights, TaskConfig
 
 _VECTOR = ("InfoView", "RollingVecEnv", "RollingVectorEnv", "make_vec_env", "make_vector_env")
@@ -34,7 +36,8 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'rollrl.envs' has no attribute {name!r}")
 
 
-ENV_IDS = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0")
+ENV_IDS = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0",
+           "rollrl/PolyRoll-v0")
 """The registered env ids."""
 
 __all__ = [
@@ -52,6 +55,7 @@ __all__ = [
     "PlateBallEnv",
     "PlateRollEnv",
     "PlateRollMuJoCoEnv",
+    "PolyRollEnv",
     "RewardWeights",
     "RollingCore",
     "RollingObject",
@@ -60,8 +64,10 @@ __all__ = [
     "SensingConfig",
     "ShapeBatch",
     "TaskConfig",
+    "TippingPolicy",
     "make_vec_env",
     "make_vector_env",
     "object_set",
     "planner_policy",
+    "poly_object_set",
 ]

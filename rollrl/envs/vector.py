@@ -30,6 +30,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from rollrl._validation import integer
 from rollrl.envs.core import RollingCore
 from rollrl.errors import InvalidInputError
 
@@ -303,11 +304,30 @@ class RollingVectorEnv(gym.vector.VectorEnv):
         """Nothing to release."""
 
 
-def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -> RollingVecEnv:
+def _is_rolling_env(env_id: str) -> bool:
+    """Whether ``env_id`` is one of the rolling envs (a batched form, or none on purpose)."""
+    if env_id in ENV_CLASSES:
+        return True
+    try:
+        entry = gym.spec(env_id).entry_point
+    except gym.error.Error:
+        return True  # unknown: _core's error lists the batched ids
+    from rollrl.envs.base import RollingEnv
+
+    cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+    return isinstance(cls, type) and issubclass(cls, RollingEnv)
+
+
+def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -> VecEnv:
     """A batched SB3 ``VecEnv`` of ``n_envs`` sub-envs of ``env_id`` (PPO trains on it directly).
 
+    Envs that are not rolling envs (e.g. ``rollrl/PolyRoll-v0``) get SB3's own
+    ``make_vec_env``: a ``DummyVecEnv`` of ``gymnasium.make`` instances in ``Monitor``
+    wrappers, sub-env b seeded seed + b.
+
     Args:
-        env_id: ``"rollrl/PlateBall-v0"`` or ``"rollrl/PlateRoll-v0"``.
+        env_id: ``"rollrl/PlateBall-v0"``, ``"rollrl/PlateRoll-v0"`` or a registered env
+            that is not a rolling env.
         n_envs: number of sub-envs B.
         seed: sub-env b is seeded seed + b (like SB3's ``make_vec_env``); None: random.
         **env_kwargs: the env's keyword arguments (as for ``gymnasium.make``).
@@ -317,6 +337,13 @@ def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -
         >>> venv.reset().shape
         (4, 8)
     """
+    if not _is_rolling_env(env_id):
+        from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+
+        # SB3 asks for render_mode="rgb_array" unless told: pass the env's own default.
+        kwargs = {"render_mode": None, **env_kwargs}
+        return sb3_make_vec_env(env_id, integer("n_envs", n_envs, 1), seed=seed,
+                                env_kwargs=kwargs)
     return RollingVecEnv(_core(env_id, n_envs, env_kwargs), seed)
 
 

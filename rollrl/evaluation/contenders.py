@@ -10,7 +10,12 @@ state)``; :func:`make_contender` builds them by name:
 - ``continuation-replan``: re-plans from the estimated state every 5 steps, on the
   reconstruction as it improves;
 - ``shooting``: scipy least-squares shooting, open loop, true model, privileged env;
+- ``tipping``: the search planner of ``rollrl/PolyRoll-v0`` (shortest roll sequence to the
+  goal, :class:`~rollrl.envs.poly_roll.TippingPolicy`);
 - ``random``: uniform random actions (seeded).
+
+The plate planners drive the plate envs and ``tipping`` drives PolyRoll; ``agent`` and
+``random`` act in any env.
 
 For PlateBall the true state is what the gripper knows, so every env is the same.
 """
@@ -19,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import gymnasium as gym
 import numpy as np
 
 from rollrl.errors import InvalidInputError
@@ -29,6 +35,7 @@ CONTENDERS = (
     "continuation-reconstructed",
     "continuation-replan",
     "shooting",
+    "tipping",
     "random",
 )
 
@@ -51,6 +58,7 @@ _SPECS = {
     ),
     "continuation-replan": ContenderSpec("continuation-replan", False, "continuation", "replan"),
     "shooting": ContenderSpec("shooting", True, "shooting", "open_loop"),
+    "tipping": ContenderSpec("tipping", False, "tipping"),
     "random": ContenderSpec("random", False),
 }
 
@@ -71,6 +79,8 @@ class RandomPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         """A uniform random action."""
+        if isinstance(self.space, gym.spaces.Discrete):
+            return np.int64(self.space.start + self.rng.integers(self.space.n)), state
         low, high = self.space.low, self.space.high
         return self.rng.uniform(low, high).astype(self.space.dtype), state
 
@@ -92,6 +102,15 @@ def make_contender(name: str, env, agent=None, seed: int = 0, horizon_steps: int
         return agent
     if s.name == "random":
         return RandomPolicy(env, seed)
+    from rollrl.envs.poly_roll import PolyRollEnv, TippingPolicy
+
+    if s.planner == "tipping":
+        return TippingPolicy(env)
+    if isinstance(env.unwrapped, PolyRollEnv):
+        raise InvalidInputError(
+            f"contender {name!r} plans plate motions for the plate envs; rollrl/PolyRoll-v0 "
+            "is driven by tipping, agent or random"
+        )
     from rollrl.envs.planner import planner_policy
 
     settings = {"mode": s.mode, "horizon_steps": horizon_steps, "seed": seed}

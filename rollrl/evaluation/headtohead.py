@@ -2,8 +2,9 @@
 
 For each contender and each episode i of the suite: ``env.reset(seed, options)`` with the
 suite's episode i, then ``predict`` → ``env.step`` until the episode ends.  Recorded per episode:
-success, final orientation error (rad), plate travel (m), steps, wall time per decision (ms)
-and per episode (s).  Summaries: success rate, medians, and the 90th percentile error.
+success, final error (``info[suite.error_key]``: the orientation error in rad, PolyRoll's task
+distance in m), plate travel (m), steps, wall time per decision (ms) and per episode (s).
+Summaries: success rate, medians, and the 90th percentile error.
 """
 
 from __future__ import annotations
@@ -74,8 +75,10 @@ def run_contender(
 ) -> list[EpisodeRecord]:
     """Run one contender on the first ``episodes`` episodes of the suite."""
     env = _env_for(suite, name, env_kwargs)
-    core = env.unwrapped.core
-    n_objects = len(core.objects) if "PlateRoll" in suite.env_id else None
+    if "PlateRoll" in suite.env_id:
+        n_objects = len(env.unwrapped.core.objects)
+    else:  # PolyRoll's parts; None for the sphere
+        n_objects = len(env.unwrapped.objects) if hasattr(env.unwrapped, "objects") else None
     policy = make_contender(name, env, agent=agent, seed=seed)
     out = []
     for i in tqdm(range(episodes), desc=name, disable=not progress, leave=False):
@@ -86,7 +89,7 @@ def run_contender(
             _start_recording(recorder, env, info, name, i)
         t_episode = time.perf_counter()
         decision, worst, steps = 0.0, 0.0, 0
-        errors = [float(info["orientation_error"])]
+        errors = [float(info[suite.error_key])]
         done, state, first = False, None, True
         while not done:
             t0 = time.perf_counter()
@@ -99,14 +102,14 @@ def run_contender(
             worst = max(worst, dt_decision)
             obs, _, terminated, truncated, info = env.step(action)
             steps += 1
-            errors.append(float(info["orientation_error"]))
+            errors.append(float(info[suite.error_key]))
             if record:
                 _record_step(recorder, env, info, steps)
             done = terminated or truncated
         out.append(
             EpisodeRecord(
                 success=bool(info["is_success"]),
-                final_error=float(info["orientation_error"]),
+                final_error=float(info[suite.error_key]),
                 plate_travel=float(info["plate_travel"]),
                 steps=steps,
                 decision_ms=1e3 * decision / max(steps, 1),
@@ -149,10 +152,12 @@ def _record_step(recorder, env, info, step):
 
 def markdown_table(results: dict) -> str:
     """The results as a markdown table."""
+    unit = results.get("error_unit", "rad")
     lines = [
         f"Suite `{results['suite']}` ({results['episodes']} episodes): {results['description']}",
         "",
-        "| contender | success | final error median (rad) | p90 (rad) | plate travel median (m)"
+        f"| contender | success | final error median ({unit}) | p90 ({unit}) | plate travel "
+        "median (m)"
         " | steps median | decision ms (mean per step) | slowest decision ms | episode s |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
@@ -188,7 +193,7 @@ def plot_results(results: dict, records: dict[str, list[EpisodeRecord]], path: P
         )
     ax2.axvline(results["success_threshold"], color="k", ls=":", lw=1, label="threshold")
     ax2.set_xscale("log")
-    ax2.set_xlabel("final orientation error (rad)")
+    ax2.set_xlabel(results.get("error_label", "final orientation error (rad)"))
     ax2.set_ylabel("fraction of episodes ≤ error")
     ax2.set_title("final error distribution")
     ax2.legend(fontsize=8)

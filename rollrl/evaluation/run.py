@@ -68,6 +68,8 @@ def evaluate(
     if episodes < 1:
         raise InvalidInputError(f"episodes must be ≥ 1, got {episodes}")
     recorder = None
+    if rerun is not None and not s.recordable:
+        raise InvalidInputError(f"--rerun: episodes of suite {s.name!r} cannot be recorded")
     if rerun is not None:
         from rollrl.viz import RolloutRecorder
 
@@ -90,7 +92,7 @@ def evaluate(
     import gymnasium as gym
 
     probe = gym.make(s.env_id, **{**env_kwargs, **s.env_kwargs})
-    threshold = float(probe.unwrapped.core.task.success_threshold)
+    threshold = float(probe.unwrapped.task.success_threshold)
     probe.close()
     results = {
         "suite": s.name,
@@ -98,6 +100,9 @@ def evaluate(
         "env_id": s.env_id,
         "episodes": episodes,
         "success_threshold": threshold,
+        "error_unit": s.error_unit,
+        "error_label": f"final {s.error_key.removeprefix('final_').replace('_', ' ')} "
+        f"({s.error_unit})",
         "checkpoint": str(checkpoint) if checkpoint else None,
         "contenders": {n: summarize(r) for n, r in records.items()},
     }

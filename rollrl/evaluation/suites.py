@@ -4,6 +4,10 @@ A suite fixes the environment (id and the arguments that define the task), the n
 episodes and, per episode i, the reset seed and options (initial and goal orientation drawn
 from ``numpy.random.default_rng([suite.seed, i])``, and for PlateRoll the held-out object
 ``i mod n_objects`` of the test split).  Two runs of the same suite see the same tasks.
+
+PolyRoll suites (:class:`PolyRollSuite`) give the part ``i mod n_objects`` and the reset seed,
+from which the env draws the start and the goal (a random walk of rolls); their error is the
+task distance ``final_error`` in m (:class:`~rollrl.envs.poly_roll.PolyRollEnv`).
 """
 
 from __future__ import annotations
@@ -32,6 +36,12 @@ class Suite:
     """Base seed of the episodes' tasks."""
     description: str = ""
     """One line for tables and ``--help``."""
+    error_key: str = "orientation_error"
+    """The ``info`` entry whose last value is an episode's final error."""
+    error_unit: str = "rad"
+    """Its unit (for tables and plots)."""
+    recordable: bool = True
+    """Whether ``--rerun`` can record its episodes (the plate envs)."""
 
     def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
         """(reset seed, reset options) of episode i."""
@@ -41,6 +51,24 @@ class Suite:
         if n_objects:
             options["object"] = int(i) % int(n_objects)
         return int(rng.integers(2**31)), options
+
+
+@dataclass(frozen=True)
+class PolyRollSuite(Suite):
+    """A suite of ``rollrl/PolyRoll-v0``: part i mod n_objects; the seed draws start and goal."""
+
+    error_key: str = "final_error"
+    """The task distance D (m) of PolyRoll."""
+    error_unit: str = "m"
+    """D is in m."""
+    recordable: bool = False
+    """No rerun recording for PolyRoll."""
+
+    def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
+        """(reset seed, reset options) of episode i."""
+        rng = np.random.default_rng([self.seed, int(i)])
+        return int(rng.integers(2**31)), ({"object": int(i) % int(n_objects)} if n_objects
+                                          else {})
 
 
 SUITES: dict[str, Suite] = {
@@ -85,6 +113,22 @@ SUITES: dict[str, Suite] = {
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
+        ),
+        PolyRollSuite(
+            "polyroll-test",
+            "rollrl/PolyRoll-v0",
+            {"split": "test"},
+            200,
+            3001,
+            "held-out polyhedral parts (a box, 8 irregular), goals 2–8 rolls away, D ≤ 0.25ℓ",
+        ),
+        PolyRollSuite(
+            "polyroll-train",
+            "rollrl/PolyRoll-v0",
+            {"split": "train"},
+            200,
+            3002,
+            "training parts (cube, box, tetrahedron, octahedron, 24 irregular), D ≤ 0.25ℓ",
         ),
     )
 }

@@ -1,7 +1,8 @@
-"""Surfaces, their differential geometry (Montana's M, K, T) and support maps; rotations."""
+"""Surfaces, their differential geometry (Montana's M, K, T), support maps; rotations; polyhedra."""
 
 from rollrl.geometry.analytic import Ellipsoid, Plane, Sphere
 from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
+from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
 from rollrl.geometry.star import ConvexityReport, StarSurface
 from rollrl.geometry.surface import ContactGeometry, Surface, SurfaceJet
@@ -12,6 +13,7 @@ __all__ = [
     "Ellipsoid",
     "HarmonicsJet",
     "Plane",
+    "Polyhedron",
     "ProfileJet",
     "Sphere",
     "StarSurface",
