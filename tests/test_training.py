@@ -191,3 +191,36 @@ def test_cli_entry_points(tmp_path, capsys):
     )
     assert "| random |" in capsys.readouterr().out
     assert eval_cli.main(["--checkpoint", str(tmp_path / "none")]) == 2
+
+
+def test_periodic_evaluation_counts_a_fixed_set_of_episodes():
+    """Short successful episodes must not crowd out long failures (the first-to-finish bias)."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rollrl.training import evaluate_policy_batched
+
+    class Scripted(gym.Env):  # episodes of a fixed length, success iff short
+        observation_space = gym.spaces.Box(-1, 1, (1,))
+        action_space = gym.spaces.Box(-1, 1, (1,))
+
+        def __init__(self, length):
+            self.length, self.t = length, 0
+
+        def reset(self, seed=None, options=None):
+            self.t = 0
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.t += 1
+            done = self.t >= self.length
+            info = {"is_success": self.length < 5, "orientation_error": float(self.length)}
+            return np.zeros(1, np.float32), 1.0, done, False, info
+
+    venv = DummyVecEnv([lambda: Scripted(2), lambda: Scripted(20)])
+    res = evaluate_policy_batched(
+        lambda obs, state, start: (np.zeros((2, 1), np.float32), state), venv, episodes=6
+    )
+    # 3 episodes of each sub-env: half succeed (the first six to finish would all be short).
+    assert res["episodes"] == 6 and res["success_rate"] == 0.5
+    assert res["return_mean"] == pytest.approx((3 * 2 + 3 * 20) / 6)
