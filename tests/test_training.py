@@ -224,3 +224,25 @@ def test_periodic_evaluation_counts_a_fixed_set_of_episodes():
     # 3 episodes of each sub-env: half succeed (the first six to finish would all be short).
     assert res["episodes"] == 6 and res["success_rate"] == 0.5
     assert res["return_mean"] == pytest.approx((3 * 2 + 3 * 20) / 6)
+
+
+CHECKPOINTS = pathlib.Path(__file__).resolve().parents[1] / "checkpoints"
+
+
+@pytest.mark.parametrize(
+    "run",
+    sorted(p.parent for p in CHECKPOINTS.rglob("policy.pt")),
+    ids=lambda p: str(p.relative_to(CHECKPOINTS)),
+)
+def test_committed_checkpoints_load_and_run_their_suite(run):
+    """Every committed agent still loads, fits its env's spaces and runs its saved suite."""
+    from rollrl.evaluation import evaluate
+
+    agent = load_agent(run)
+    saved = sorted(run.glob("eval-*/results.json"))
+    assert saved, f"{run} has no saved evaluation"
+    data = json.loads(saved[0].read_text())
+    again, _ = evaluate(checkpoint=run, episodes=3, compare=[], suite=data["suite"],
+                        progress=False)
+    res = again["contenders"]["agent"]
+    assert res["episodes"] == 3 and np.isfinite(res["final_error_median"])

@@ -179,21 +179,27 @@ def _write_reports(folder: Path, name: str, trials: list[dict], groups: list[dic
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for g in groups:
-        curves = [t["curve"] for t in trials if t["point"] == g["point"]]
-        n = min(len(c) for c in curves)
-        steps = np.array([row["timesteps"] for row in curves[0][:n]])
-        sr = np.array([[row["success_rate"] for row in c[:n]] for c in curves])
-        mean, std = sr.mean(axis=0), sr.std(axis=0)
-        ax.plot(steps, mean, marker="o", label=f"{_point_name(g['point'])} (n={len(curves)})")
-        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("success rate (held-out goals)")
-    ax.set_ylim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"sweep {name}: mean ± std over seeds")
+    fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.8))
+    panels = (("success_rate", "success rate (held-out goals)", False),
+              ("final_error_median", "final error median (rad)", True))
+    for ax, (metric, label, log) in zip(axes, panels, strict=True):
+        for g in groups:
+            curves = [t["curve"] for t in trials if t["point"] == g["point"]]
+            n = min(len(c) for c in curves)
+            steps = np.array([row["timesteps"] for row in curves[0][:n]])
+            values = np.array([[row[metric] for row in c[:n]] for c in curves])
+            mean, std = values.mean(axis=0), values.std(axis=0)
+            ax.plot(steps, mean, marker="o", label=f"{_point_name(g['point'])} (n={len(curves)})")
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(label)
+        if log:
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"sweep {name}: periodic evaluation, mean ± std over seeds")
     fig.tight_layout()
     fig.savefig(folder / "sweep.png", dpi=120)
     plt.close(fig)
