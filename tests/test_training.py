@@ -234,7 +234,7 @@ CHECKPOINTS = pathlib.Path(__file__).resolve().parents[1] / "checkpoints"
     sorted(p.parent for p in CHECKPOINTS.rglob("policy.pt")),
     ids=lambda p: str(p.relative_to(CHECKPOINTS)),
 )
-def test_committed_checkpoints_load_and_run_their_suite(run):
+def test_committed_checkpoints_load_and_run_their_suite(run, tmp_path):
     """Every committed agent still loads, fits its env's spaces and runs its saved suite."""
     from rollrl.evaluation import evaluate
 
@@ -242,7 +242,8 @@ def test_committed_checkpoints_load_and_run_their_suite(run):
     saved = sorted(run.glob("eval-*/results.json"))
     assert saved, f"{run} has no saved evaluation"
     data = json.loads(saved[0].read_text())
-    again, _ = evaluate(checkpoint=run, episodes=3, compare=[], suite=data["suite"],
-                        progress=False)
+    again, out = evaluate(checkpoint=run, episodes=3, compare=[], suite=data["suite"],
+                          out=tmp_path / "ev", progress=False)
+    assert out == tmp_path / "ev"  # never over the committed results
     res = again["contenders"]["agent"]
     assert res["episodes"] == 3 and np.isfinite(res["final_error_median"])
