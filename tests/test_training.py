@@ -239,6 +239,10 @@ def test_committed_checkpoints_load_and_run_their_suite(run, tmp_path):
     from rollrl.evaluation import evaluate
 
     agent = load_agent(run)
+    space = agent.model.observation_space
+    action, _ = agent.predict(np.zeros(space.shape, space.dtype))
+    actions = agent.model.action_space
+    assert actions.contains(np.asarray(action).astype(actions.dtype))
     saved = sorted(run.glob("eval-*/results.json"))
     assert saved, f"{run} has no saved evaluation"
     data = json.loads(saved[0].read_text())
