@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 
 from rollrl._validation import integer, positive
+from rollrl.envs.task import Weights
 from rollrl.errors import InvalidInputError
 from rollrl.polyhedra import (
     Configuration,
@@ -130,7 +131,7 @@ def poly_object_set(name: str = "mixed", split: str = "train", size: float = 0.0
 
 
 @dataclass(frozen=True)
-class PolyRewardWeights:
+class PolyRewardWeights(Weights):
     """Weights of PolyRoll's reward terms (class doc of :class:`PolyRollEnv`); all ≥ 0."""
 
     progress: float = 1.0
@@ -141,32 +142,6 @@ class PolyRewardWeights:
     """Penalty for an action index past the bottom face's edges (a no-op)."""
     step: float = 0.05
     """Cost of every step (shorter roll sequences are better)."""
-
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
-                    or v < 0:
-                raise InvalidInputError(
-                    f"reward.{f.name} must be a finite number ≥ 0, got {v!r}"
-                )
-
-    @classmethod
-    def from_value(cls, value) -> PolyRewardWeights:
-        """From None (defaults), an instance, or a mapping of its fields (unknown keys raise)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        if isinstance(value, Mapping):
-            known = {f.name for f in fields(cls)}
-            unknown = sorted(set(value) - known)
-            if unknown:
-                raise InvalidInputError(
-                    f"reward: unknown weight(s) {unknown}; valid weights are {sorted(known)}"
-                )
-            return cls(**value)
-        raise InvalidInputError(f"reward must be a PolyRewardWeights or a mapping, got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -31,34 +31,27 @@ import numpy as np
 
 from rollrl.errors import InvalidInputError
 
-__all__ = ["ObservationField", "ObservationLayout", "RewardWeights", "TaskConfig"]
+__all__ = ["ObservationField", "ObservationLayout", "RewardWeights", "TaskConfig", "Weights"]
 
 
-@dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the reward terms (module doc); all ≥ 0."""
+class Weights:
+    """Base of the envs' reward-weight dataclasses: every field a finite number ≥ 0.
 
-    progress: float = 10.0
-    """Per radian of orientation-error decrease (w_progress)."""
-    position: float = 10.0
-    """Per length scale ℓ of contact-position-error decrease (position goals only)."""
-    action: float = 0.01
-    """Cost per |a|² of the executed normalized action."""
-    success: float = 10.0
-    """Bonus on the step that reaches the goal."""
-    singular: float = 1.0
-    """Penalty on the step that hits the singularity rule (the episode ends there)."""
+    Subclasses are frozen dataclasses whose fields are the weights; ``from_value`` builds one
+    from None (the defaults), an instance, or a mapping of its fields (unknown keys raise).
+    """
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
-                raise InvalidInputError(f"RewardWeights.{f.name} must be a finite number ≥ 0, "
-                                        f"got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
+                    or v < 0:
+                raise InvalidInputError(f"reward.{f.name} ({type(self).__name__}) must be a "
+                                        f"finite number ≥ 0, got {v!r}")
 
     @classmethod
-    def from_value(cls, value) -> RewardWeights:
-        """A :class:`RewardWeights`, or one built from a mapping (unknown keys are an error)."""
+    def from_value(cls, value):
+        """An instance from None (defaults), an instance, or a mapping of its fields."""
         if value is None:
             return cls()
         if isinstance(value, cls):
@@ -71,7 +64,23 @@ class RewardWeights:
                     f"reward: unknown weight(s) {unknown}; valid weights are {sorted(known)}"
                 )
             return cls(**value)
-        raise InvalidInputError(f"reward must be a RewardWeights or a mapping, got {value!r}")
+        raise InvalidInputError(f"reward must be a {cls.__name__} or a mapping, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RewardWeights(Weights):
+    """Weights of the reward terms (module doc); all ≥ 0."""
+
+    progress: float = 10.0
+    """Per radian of orientation-error decrease (w_progress)."""
+    position: float = 10.0
+    """Per length scale ℓ of contact-position-error decrease (position goals only)."""
+    action: float = 0.01
+    """Cost per |a|² of the executed normalized action."""
+    success: float = 10.0
+    """Bonus on the step that reaches the goal."""
+    singular: float = 1.0
+    """Penalty on the step that hits the singularity rule (the episode ends there)."""
 
 
 @dataclass(frozen=True)
