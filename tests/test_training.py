@@ -251,3 +251,14 @@ def test_committed_checkpoints_load_and_run_their_suite(run, tmp_path):
     assert out == tmp_path / "ev"  # never over the committed results
     res = again["contenders"]["agent"]
     assert res["episodes"] == 3 and np.isfinite(res["final_error_median"])
+
+
+def test_initial_action_noise_is_configurable(tiny_config):
+    from rollrl.training.runner import build_model, make_training_env
+
+    venv = make_training_env(tiny_config, seed=0)
+    default = build_model(tiny_config, venv, None)
+    assert torch.all(default.policy.log_std == 0.0)
+    small = tiny_config.replace(policy=dataclasses.replace(tiny_config.policy, log_std_init=-2.0))
+    model = build_model(small, venv, None)
+    assert torch.allclose(model.policy.log_std, torch.full((2,), -2.0))

@@ -58,6 +58,8 @@ class PolicyConfig:
     """An LSTM policy (sb3-contrib's RecurrentPPO, actor and critic LSTMs) before the MLP."""
     lstm_hidden_size: int = 64
     """LSTM state size, with ``recurrent``."""
+    log_std_init: float = 0.0
+    """Initial log σ of the Gaussian action noise (SB3's default 0: σ = 1 on actions in ±1)."""
 
     def __post_init__(self):
         _check(

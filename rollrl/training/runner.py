@@ -153,6 +153,8 @@ def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO
         "net_arch": list(cfg.policy.net_arch),
         "activation_fn": ACTIVATIONS[cfg.policy.activation],
     }
+    if cfg.policy.log_std_init != 0.0:  # only when set, so older runs rebuild as they were
+        policy_kwargs["log_std_init"] = cfg.policy.log_std_init
     if cfg.policy.recurrent:
         policy_kwargs.update(
             lstm_hidden_size=cfg.policy.lstm_hidden_size, n_lstm_layers=1, enable_critic_lstm=True
