@@ -262,3 +262,15 @@ def test_initial_action_noise_is_configurable(tiny_config):
     small = tiny_config.replace(policy=dataclasses.replace(tiny_config.policy, log_std_init=-2.0))
     model = build_model(small, venv, None)
     assert torch.allclose(model.policy.log_std, torch.full((2,), -2.0))
+
+
+def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
+    from rollrl.evaluation.headtohead import _env_for
+    from rollrl.evaluation.suites import get_suite
+
+    kwargs = {"planner": "continuation", "residual": True}
+    suite = get_suite("plateball-tight-test")
+    agent_env = _env_for(suite, "agent", kwargs)
+    planner_env = _env_for(suite, "continuation-replan", kwargs)
+    assert agent_env.unwrapped.core.residual and agent_env.unwrapped.core.planner is not None
+    assert not planner_env.unwrapped.core.residual and planner_env.unwrapped.core.planner is None

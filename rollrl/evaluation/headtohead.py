@@ -55,6 +55,11 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
 
 def _env_for(suite: Suite, contender: str, env_kwargs: dict):
     kwargs = {**env_kwargs, **suite.env_kwargs}
+    if spec(contender).name != "agent":
+        # The checkpoint's in-env planner (a residual agent's) belongs to the agent only: a
+        # planner or baseline contender must drive the plates alone, not a residual on it.
+        kwargs.pop("planner", None)
+        kwargs.pop("residual", None)
     if "PlateRoll" in suite.env_id:
         kwargs["privileged"] = spec(contender).privileged or kwargs.get("privileged", False)
         if spec(contender).name == "agent":
