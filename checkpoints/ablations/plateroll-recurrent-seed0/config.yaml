@@ -28,7 +28,7 @@ ppo:
   vf_coef: 0.5
   max_grad_norm: 0.5
 train:
-  total_timesteps: 1000000
+  total_timesteps: 2000000
   n_envs: 128
   seed: 0
   eval_every: 500000
