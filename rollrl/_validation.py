@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
+
 import numpy as np
 
 from rollrl.errors import InvalidInputError
@@ -53,3 +56,18 @@ def integer(name: str, value, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise InvalidInputError(f"{name} must be an integer ≥ {minimum}, got {value!r}")
     return int(value)
+
+
+def from_mapping(cls, value: Mapping, name: str, what: str = "field(s)"):
+    """Build dataclass ``cls`` from a mapping of its fields; unknown keys raise, naming them.
+
+    Example:
+        >>> from rollrl.envs.task import RewardWeights
+        >>> from_mapping(RewardWeights, {"success": 2.0}, "reward").success
+        2.0
+    """
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(value) - known)
+    if unknown:
+        raise InvalidInputError(f"{name}: unknown {what} {unknown}; valid: {sorted(known)}")
+    return cls(**value)

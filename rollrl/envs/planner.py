@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rollrl._validation import from_mapping
 from rollrl.errors import InvalidInputError
 from rollrl.planning import (
     ContinuationConfig,
@@ -91,12 +92,7 @@ class PlannerConfig:
         if isinstance(value, str) and value in METHODS:
             return cls(method=value)
         if isinstance(value, dict):
-            known = set(cls.__dataclass_fields__)
-            unknown = sorted(set(value) - known)
-            if unknown:
-                raise InvalidInputError(f"planner: unknown setting(s) {unknown}; valid: "
-                                        f"{sorted(known)}")
-            return cls(**value)
+            return from_mapping(cls, value, "planner", "setting(s)")
         raise InvalidInputError(
             f"planner must be None, one of {METHODS}, a dict or a PlannerConfig, got {value!r}"
         )

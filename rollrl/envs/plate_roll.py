@@ -8,6 +8,7 @@ c₂, integrates the pose R̂ and reconstructs ρ as spherical harmonics.
 
 from __future__ import annotations
 
+from rollrl._validation import from_mapping
 from rollrl.envs.base import RollingEnv
 from rollrl.envs.core import RollingCore, SensingConfig
 from rollrl.envs.objects import object_set as _object_set
@@ -28,12 +29,7 @@ def _noise(value):
     if value is None or isinstance(value, SensorNoise):
         return value
     if isinstance(value, dict):
-        known = set(SensorNoise.__dataclass_fields__)
-        unknown = sorted(set(value) - known)
-        if unknown:
-            raise InvalidInputError(f"sensor_noise: unknown field(s) {unknown}; valid: "
-                                    f"{sorted(known)}")
-        return SensorNoise(**value)
+        return from_mapping(SensorNoise, value, "sensor_noise")
     raise InvalidInputError(f"sensor_noise must be None, a SensorNoise or a dict, got {value!r}")
 
 

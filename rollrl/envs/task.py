@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from rollrl._validation import from_mapping
 from rollrl.errors import InvalidInputError
 
 __all__ = ["ObservationField", "ObservationLayout", "RewardWeights", "TaskConfig", "Weights"]
@@ -57,13 +58,7 @@ class Weights:
         if isinstance(value, cls):
             return value
         if isinstance(value, Mapping):
-            known = {f.name for f in fields(cls)}
-            unknown = sorted(set(value) - known)
-            if unknown:
-                raise InvalidInputError(
-                    f"reward: unknown weight(s) {unknown}; valid weights are {sorted(known)}"
-                )
-            return cls(**value)
+            return from_mapping(cls, value, "reward", "weight(s)")
         raise InvalidInputError(f"reward must be a {cls.__name__} or a mapping, got {value!r}")
 
 
