@@ -99,6 +99,9 @@ def test_resume_continues_an_interrupted_run(tiny_config, tmp_path):
     assert done == run and done.exists() and not partial.exists()
     meta = json.loads((done / "metadata.json").read_text())
     assert meta["timesteps"] >= 2048 and meta["resumed_from"].endswith(".zip")
+    # Checkpoints keep their schedule (every 1024 steps) across the resume.
+    steps = sorted(int(p.stem.removeprefix("step_")) for p in (done / "checkpoints").glob("*.zip"))
+    assert steps == [1024, 2048], steps
     with pytest.raises(RunError, match=r"no config\.yaml"):
         train(None, resume=tmp_path / "nothing", progress=False)
 

@@ -366,7 +366,7 @@ class Checkpoints(BaseCallback):
     def _init_callback(self) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
         if self.every:
-            self.next_at = (self.num_timesteps // self.every + 1) * self.every
+            self.next_at = (self.model.num_timesteps // self.every + 1) * self.every
 
     def save(self) -> Path:
         """Checkpoint now; returns the zip's path."""
