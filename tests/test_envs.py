@@ -429,6 +429,25 @@ def test_object_sets_fixed_disjoint_and_well_convex():
         object_set("blobs")
 
 
+def test_object_set_count_extends_the_default_set():
+    base, more = object_set("mixed", "train"), object_set("mixed", "train", count=34)
+    assert len(more) == 3 * 34
+    # The default set is a prefix (same bodies, same order), the extra bodies are new ones.
+    for a, b in zip(base.objects, more.objects[: len(base)], strict=True):
+        assert a.name == b.name and np.array_equal(a.coefficients, b.coefficients)
+    extra = {tuple(np.round(o.coefficients, 12)) for o in more.objects[len(base):]}
+    assert len(extra) == 6
+    assert not extra & {tuple(np.round(o.coefficients, 12)) for o in base}
+    assert not extra & {tuple(np.round(o.coefficients, 12)) for o in object_set("mixed", "test")}
+    for bad in (0, -1, 2.5, True, 10001):
+        with pytest.raises(InvalidInputError, match="count"):
+            object_set("star", "train", count=bad)
+    env = gym.make("rollrl/PlateRoll-v0", objects_per_family=34)
+    assert len(env.unwrapped.core.objects) == 3 * 34
+    with pytest.raises(InvalidInputError, match="objects_per_family"):
+        gym.make("rollrl/PlateRoll-v0", objects_per_family="many")
+
+
 def test_shape_batch_support_matches_each_surface():
     objs = object_set("mixed", "train").objects
     rng = np.random.default_rng(0)

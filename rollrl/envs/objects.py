@@ -71,6 +71,7 @@ from rollrl.geometry.surface import (
 )
 
 __all__ = [
+    "DEFAULT_COUNTS",
     "FAMILIES",
     "MIN_CONVEXITY",
     "SPLITS",
@@ -86,7 +87,8 @@ MIN_CONVEXITY = 0.15
 SPLITS = ("train", "test")
 """The fixed splits of every object set."""
 
-_SIZES = {"train": 32, "test": 8}
+DEFAULT_COUNTS = {"train": 32, "test": 8}
+"""Bodies per family in each split unless a count is given."""
 _FAMILY_IDS = {"sphere": 0, "ellipsoids": 1, "superellipsoids": 2, "star": 3}
 FAMILIES = (*_FAMILY_IDS, "mixed")
 """Names accepted by :func:`object_set`."""
@@ -217,7 +219,7 @@ class ObjectSet:
 
 
 @functools.cache
-def _family(family: str, split: str) -> ObjectSet:
+def _family(family: str, split: str, count: int) -> ObjectSet:
     if family == "sphere":
         s = Sphere(0.03)
         coef = _pad(StarSurface.sphere(0.03).coefficients.copy(), 6)
@@ -226,8 +228,10 @@ def _family(family: str, split: str) -> ObjectSet:
     seq = np.random.SeedSequence([_FAMILY_IDS[family], SPLITS.index(split)])
     rng = np.random.default_rng(seq)
     objects: list[RollingObject] = []
-    for _ in range(50 * _SIZES[split]):
-        if len(objects) == _SIZES[split]:
+    # One stream per family and split, drawn in order: a larger ``count`` extends the default
+    # set (its first bodies are the default ones) and never reaches the other split's stream.
+    for _ in range(50 * count):
+        if len(objects) == count:
             break
         obj = _draw(family, rng, f"{family}/{split}/{len(objects)}")
         if obj is not None:
@@ -237,22 +241,36 @@ def _family(family: str, split: str) -> ObjectSet:
     return ObjectSet(family, split, tuple(objects))
 
 
-def object_set(name: str = "mixed", split: str = "train") -> ObjectSet:
+def object_set(name: str = "mixed", split: str = "train", count: int | None = None) -> ObjectSet:
     """The object set ``name`` (one of :data:`FAMILIES`), split ``"train"`` or ``"test"``.
 
-    Cached: the first call of a family builds and convexity-checks its bodies (about a second),
-    later calls return the same objects.
+    ``count`` is the number of bodies per family (default :data:`DEFAULT_COUNTS` of the split:
+    32 train, 8 test; the sphere set has one body whatever the count).  A larger count extends the
+    default set: its first bodies are the default ones, and the splits never share a body.
+
+    Cached: the first call of a family builds and convexity-checks its bodies (about a second
+    per 100), later calls return the same objects.
 
     Raises:
-        InvalidInputError: an unknown set name or split.
+        InvalidInputError: an unknown set name or split, or a count that is not an integer in
+            [1, 10000].
     """
     if name not in FAMILIES:
         raise InvalidInputError(f"object_set: unknown set {name!r}; choose one of {FAMILIES}")
     if split not in SPLITS:
         raise InvalidInputError(f"object_set: unknown split {split!r}; choose one of {SPLITS}")
+    if count is None:
+        count = DEFAULT_COUNTS[split]
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) \
+            or not 1 <= count <= 10000:
+        raise InvalidInputError(
+            f"object_set: count (bodies per family) must be an integer in [1, 10000], got "
+            f"{count!r}"
+        )
+    count = int(count)
     if name != "mixed":
-        return _family(name, split)
-    parts = [_family(f, split).objects for f in ("ellipsoids", "superellipsoids", "star")]
+        return _family(name, split, count)
+    parts = [_family(f, split, count).objects for f in ("ellipsoids", "superellipsoids", "star")]
     mixed = tuple(o for group in zip(*parts, strict=True) for o in group)
     return ObjectSet("mixed", split, mixed)
 

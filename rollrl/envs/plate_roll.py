@@ -93,7 +93,8 @@ class PlateRollEnv(RollingEnv):
     As `PlateBall-v0`: r = w_progress·(θ_prev − θ) + w_position·(δ_prev − δ)/ℓ − w_action·|a|²
     + w_success·[success] − w_singular·[singular], on the *true* errors θ and δ; the terms are
     in ``info`` (``reward_progress``, ``reward_position``, ``reward_action``,
-    ``reward_success``, ``reward_singular``) and sum to the reward.
+    ``reward_success``, ``reward_singular``) and sum to the reward; the optional cost-to-go
+    shaping term as `PlateBall-v0`, with the sphere of the body's mean radius.
 
     ## Starting state
 
@@ -126,6 +127,7 @@ class PlateRollEnv(RollingEnv):
     |---|---|---|
     | `object_set` | "mixed" | "ellipsoids", "superellipsoids", "star", "mixed" or "sphere" |
     | `split` | "train" | "train" or "test" (held out) |
+    | `objects_per_family` | None | bodies per family (None: 32 train, 8 test; more extend them) |
     | `privileged` | False | observe the ground truth instead of sensing |
     | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
@@ -158,6 +160,7 @@ class PlateRollEnv(RollingEnv):
         *,
         object_set: str = "mixed",
         split: str = "train",
+        objects_per_family: int | None = None,
         privileged: bool = False,
         dt: float = 0.15,
         max_speed: float = 0.1,
@@ -190,7 +193,13 @@ class PlateRollEnv(RollingEnv):
             position_threshold=position_threshold, goal_position_radius=goal_position_radius,
             length_scale=length_scale, reward=RewardWeights.from_value(reward),
         )
-        objects = _object_set(object_set, split).objects
+        if objects_per_family is not None and (
+            isinstance(objects_per_family, bool) or not isinstance(objects_per_family, int)
+            or not 1 <= objects_per_family <= 10000
+        ):
+            raise InvalidInputError(f"objects_per_family must be None or an integer in "
+                                    f"[1, 10000], got {objects_per_family!r}")
+        objects = _object_set(object_set, split, objects_per_family).objects
         if physics == "mujoco":
             backend = MuJoCoPhysics(num_envs, objects, grasp_force=grasp_force,
                                     timestep=mujoco_timestep, singular_ratio=singular_ratio)
