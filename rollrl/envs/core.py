@@ -32,6 +32,7 @@ import numpy as np
 
 from rollrl.dynamics.plates_forces import contact_axis_ratio
 from rollrl.envs import _streams
+from rollrl.envs.cost_to_go import sphere_cost_to_go
 from rollrl.envs.objects import RollingObject
 from rollrl.envs.physics import GripperPhysics
 from rollrl.envs.planner import InEnvPlanner, PlannerConfig
@@ -272,6 +273,11 @@ class RollingCore:
         self.last_action = np.zeros((B, 2))
         self.error = np.zeros(B)
         self.est_error = np.zeros(B)
+        # Planner cost-to-go shaping (rollrl.envs.cost_to_go): the mean radius of every body.
+        self._mean_radius = np.array([o.coefficients[0] for o in self.objects]) / np.sqrt(
+            4 * np.pi)
+        self.cost_to_go = np.zeros(B)
+        self.prev_cost_to_go = np.zeros(B)
         self.E = eye.copy()  # E = ΔR_g R̂ᵀ, what the observation sees
         self.q_E = np.tile([1.0, 0.0, 0.0, 0.0], (B, 1))
 
@@ -428,6 +434,7 @@ class RollingCore:
             self.sensing.reset(rows, self.physics, self.key, self._noise_counter())
         self._errors(rows)
         self.prev_error[rows] = self.error[rows]
+        self.prev_cost_to_go[rows] = self.cost_to_go[rows]
         self.prev_position_error[rows] = self._position_error(rows)
         self.episode[rows] += np.uint64(1)
         if self.planner is not None:
@@ -447,6 +454,9 @@ class RollingCore:
         E_true = self.R_goal[sl] @ np.swapaxes(R, 1, 2)
         q_true = matrix_to_quat(E_true)
         self.error[sl] = 2.0 * np.arctan2(np.linalg.norm(q_true[:, 1:], axis=1), q_true[:, 0])
+        if self.task.reward.cost_to_go > 0:
+            radius = self._mean_radius[self.physics.object_index[sl]]
+            self.cost_to_go[sl] = sphere_cost_to_go(quat_to_rotvec(q_true), radius)
         if self.sensing is None:
             self.E[sl], self.q_E[sl] = E_true, q_true
             self.est_error[sl] = self.error[sl]
@@ -560,8 +570,12 @@ class RollingCore:
         if task.position_goal:
             terms["reward_position"] = rw.position * (self.prev_position_error - pos_err) / (
                 task.length_scale)
+        if rw.cost_to_go > 0:
+            terms["reward_cost_to_go"] = rw.cost_to_go * (
+                self.prev_cost_to_go - self.cost_to_go) / task.length_scale
         reward = sum(terms.values())
         self.prev_error = self.error.copy()
+        self.prev_cost_to_go = self.cost_to_go.copy()
         self.prev_position_error = pos_err
         terminated = success | singular
         truncated = (self.t >= task.max_steps) & ~terminated
@@ -607,6 +621,10 @@ class RollingCore:
             info[name] = zero.copy() if terms is None else terms[name]
         if self.task.position_goal:
             info["reward_position"] = zero.copy() if terms is None else terms["reward_position"]
+        if self.task.reward.cost_to_go > 0:
+            info["cost_to_go"] = self.cost_to_go.copy()
+            info["reward_cost_to_go"] = zero.copy() if terms is None else terms[
+                "reward_cost_to_go"]
         return info
 
     # -- the planner's view ------------------------------------------------------------------------

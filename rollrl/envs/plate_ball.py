@@ -69,6 +69,9 @@ class PlateBallEnv(RollingEnv):
     default; the position term only with a position goal).  Each term is in ``info`` as
     ``reward_progress``, ``reward_position``, ``reward_action``, ``reward_success``,
     ``reward_singular``; they sum to the reward.  The sphere never meets the singularity rule.
+    With ``reward={"cost_to_go": w}`` (w > 0) a potential-based shaping term
+    w·(c_prev − c)/ℓ is added, c the continuation planner's plate travel to the goal
+    (:mod:`rollrl.envs.cost_to_go`), in ``info`` as ``reward_cost_to_go`` and ``cost_to_go`` (m).
 
     ## Starting state
 

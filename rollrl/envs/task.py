@@ -15,7 +15,11 @@ Notation (DESIGN §2; world frame z up, lower plate z = 0):
 Reward of a step (weights :class:`RewardWeights`)::
 
     r = w_progress (θ_prev − θ) + w_position (δ_prev − δ)/ℓ − w_action |a|²
-        + w_success·[success] − w_singular·[singular]
+        + w_success·[success] − w_singular·[singular] + w_cost_to_go (c_prev − c)/ℓ
+
+c is the continuation planner's cost-to-go: the plate travel it needs from the true error
+rotation, for the sphere of the body's mean radius (:mod:`rollrl.envs.cost_to_go`; off by
+default).  The progress and cost-to-go terms are potential-based shaping (Φ = −θ, Φ = −c).
 
 Success: θ < success_threshold (and δ < position_threshold with a position goal), judged on
 the true state; it terminates the episode, as does the singularity rule of the physics.  The
@@ -76,6 +80,8 @@ class RewardWeights(Weights):
     """Bonus on the step that reaches the goal."""
     singular: float = 1.0
     """Penalty on the step that hits the singularity rule (the episode ends there)."""
+    cost_to_go: float = 0.0
+    """Per length scale ℓ of decrease of the planner's cost-to-go c (module doc); 0: off."""
 
 
 @dataclass(frozen=True)
