@@ -38,6 +38,7 @@ from rollrl.kinematics.plates import Plates
 CASES = [
     ("rollrl/PlateBall-v0", {}),
     ("rollrl/PlateBall-v0", {"position_goal": True, "goal_max_angle": 1.0}),
+    ("rollrl/PlateBall-v0", {"clock_periods": [8, 20], "reward": {"cost_to_go": 5.0}}),
     ("rollrl/PlateRoll-v0", {}),
     ("rollrl/PlateRoll-v0", {"privileged": True, "object_set": "star"}),
     ("rollrl/PlateRoll-v0", {"shape_degree": 0}),
@@ -408,6 +409,21 @@ def test_planner_in_plate_roll_privileged():
         if term or trunc:
             break
     assert info["is_success"], (start, info["orientation_error"])
+
+
+def test_clock_features_are_the_phase_of_the_step():
+    env = gym.make("rollrl/PlateRoll-v0", clock_periods=[8, 20])
+    sl = env.unwrapped.core.layout.slices["clock"]
+    obs, _ = env.reset(seed=0)
+    assert np.allclose(obs[sl], [0, 0, 1, 1])
+    for t in range(1, 11):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        phase = 2 * np.pi * t / np.array([8, 20])
+        assert np.allclose(obs[sl], np.r_[np.sin(phase), np.cos(phase)], atol=1e-6)
+    assert gym.make("rollrl/PlateBall-v0").unwrapped.core.layout.size == 8  # off by default
+    for bad in ([1], "8", [2.5], [True], None):
+        with pytest.raises(InvalidInputError, match="clock_periods"):
+            gym.make("rollrl/PlateBall-v0", clock_periods=bad)
 
 
 # -- object sets ----------------------------------------------------------------------------------

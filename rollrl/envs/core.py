@@ -305,6 +305,8 @@ class RollingCore:
             ObservationField("orientation_error_quat", 4, -1.0, 1.0),
             ObservationField("time_left", 1, 0.0, 1.0),
         ]
+        if self.task.clock_periods:
+            f.append(ObservationField("clock", 2 * len(self.task.clock_periods), -1.0, 1.0))
         if self.task.position_goal:
             f.append(ObservationField("position_error", 2, -_CLIP, _CLIP))
         if self.shape_degree is not None:
@@ -493,6 +495,9 @@ class RollingCore:
         obs[:, L.slices["orientation_error"]] = quat_to_rotvec(q)
         obs[:, L.slices["orientation_error_quat"]] = q
         obs[:, L.slices["time_left"]] = (1.0 - self.t[sl] / self.task.max_steps)[:, None]
+        if "clock" in L:
+            phase = 2 * np.pi * self.t[sl][:, None] / np.array(self.task.clock_periods)
+            obs[:, L.slices["clock"]] = np.concatenate([np.sin(phase), np.cos(phase)], axis=1)
         ell = self.task.length_scale
         if "position_error" in L:
             obs[:, L.slices["position_error"]] = (self.goal_xy[sl] - self._lower_contact(sl)) / ell

@@ -45,7 +45,7 @@ class PlateBallEnv(RollingEnv):
 
     ## Observation space
 
-    `Box(low, high, (7 + 1 [+ 2] [+ 2],), float32)`: what the gripper knows.  The orientation
+    `Box(low, high, (7 + 1 [+ 2c] [+ 2] [+ 2],), float32)`: what the gripper knows.  The orientation
     of a known sphere follows from the commanded plate motion by dead reckoning, which is exact
     under rolling without slip; the error is expressed in the world (plate) frame, where the
     actions act.  E = R_g Rᵀ is the rotation still to go (R the orientation, R_g the goal).
@@ -55,11 +55,13 @@ class PlateBallEnv(RollingEnv):
     | 0–2 | `orientation_error` | e = log(E): world-frame rotation vector | −π | π | rad |
     | 3–6 | `orientation_error_quat` | E as (w, x, y, z), w ≥ 0 | −1 | 1 | – |
     | 7 | `time_left` | 1 − t/max_steps | 0 | 1 | – |
-    | 8–9 | `position_error` | (p_g − p)/ℓ, lower contact to goal ¹ | −10 | 10 | ℓ |
+    | (2c) | `clock` | sin(2π t/P_k) for each of the c periods, then the cosines ³ | −1 | 1 | – |
+    | (2) | `position_error` | (p_g − p)/ℓ, lower contact to goal ¹ | −10 | 10 | ℓ |
     | last 2 | `planner_action` | the in-env planner's next action ² | −1 | 1 | – |
 
-    ¹ only with ``position_goal``; ² only with ``planner``.  Entries are clipped into the
-    bounds (only the length-normalized ones can reach them).
+    In this order.  ¹ only with ``position_goal``; ² only with ``planner``; ³ only with
+    ``clock_periods`` (time-varying features, :class:`~rollrl.envs.task.TaskConfig`).  Entries
+    are clipped into the bounds (only the length-normalized ones can reach them).
 
     ## Rewards
 
@@ -111,6 +113,7 @@ class PlateBallEnv(RollingEnv):
     | `goal_position_radius` | 0.03 | m |
     | `length_scale` | None | ℓ, m; None: the radius |
     | `reward` | None | :class:`RewardWeights` or a dict of its fields |
+    | `clock_periods` | () | periods P_k of the clock features, steps (each ≥ 2) |
     | `planner` | None | "continuation", "shooting", a ``PlannerConfig`` or a dict of its fields |
     | `residual` | False | execute clip(planner action + action) |
     | `render_mode` | None | no render modes (use `rollrl.viz`) |
@@ -138,6 +141,7 @@ class PlateBallEnv(RollingEnv):
         goal_position_radius: float = 0.03,
         length_scale: float | None = None,
         reward: RewardWeights | dict | None = None,
+        clock_periods=(),
         planner: PlannerConfig | dict | str | None = None,
         residual: bool = False,
     ) -> RollingCore:
@@ -148,7 +152,7 @@ class PlateBallEnv(RollingEnv):
             goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
             position_threshold=position_threshold, goal_position_radius=goal_position_radius,
             length_scale=r if length_scale is None else length_scale,
-            reward=RewardWeights.from_value(reward),
+            reward=RewardWeights.from_value(reward), clock_periods=clock_periods,
         )
         coef = StarSurface.sphere(r).coefficients.copy()
         ball = RollingObject(f"sphere(r={r:g})", "sphere", Sphere(r), (r, r, r), coef, r, True)

@@ -62,7 +62,7 @@ class PlateRollEnv(RollingEnv):
 
     ## Observation space
 
-    `Box(low, high, (12 + p [+ 2] [+ 2],), float32)` with p = (shape_degree + 1)².  R̂ is the
+    `Box(low, high, (12 + p [+ 2c] [+ 2] [+ 2],), float32)` with p = (shape_degree + 1)².  R̂ is the
     estimated rotation since the episode start (integrated from the located contacts and the
     plate motion; with ``privileged`` the true R R₀ᵀ), ΔR_g = R_g R₀ᵀ the goal rotation the
     episode asks for (a task input: no absolute body frame exists for an unknown object), and
@@ -73,6 +73,7 @@ class PlateRollEnv(RollingEnv):
     | 3 | `orientation_error` | e = log(E), world frame | −π | π | rad |
     | 4 | `orientation_error_quat` | E as (w, x, y, z), w ≥ 0 | −1 | 1 | – |
     | 1 | `time_left` | 1 − t/max_steps | 0 | 1 | – |
+    | (2c) | `clock` | as `PlateBall-v0`, with ``clock_periods`` | −1 | 1 | – |
     | (2) | `position_error` | (p_g − p)/ℓ, p the located lower contact ¹ | −10 | 10 | ℓ |
     | 3 | `contact_axis` | (c₁ − c₂)/ℓ located from the F/T reading ³ | −10 | 10 | ℓ |
     | p | `shape` | f/(ℓ√(4π)), the reconstruction of ρ ³ ⁴ | −10 | 10 | – |
@@ -131,7 +132,8 @@ class PlateRollEnv(RollingEnv):
     | `privileged` | False | observe the ground truth instead of sensing |
     | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
-    | `goal_position_radius`, `reward`, `planner`, `residual` | | as `PlateBall-v0` |
+    | `goal_position_radius`, `reward`, `clock_periods` | | as `PlateBall-v0` |
+    | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |
     | `length_scale` | 0.03 | ℓ, m |
     | `shape_degree` | 4 | degree N of the observed shape (0: its size only) |
@@ -172,6 +174,7 @@ class PlateRollEnv(RollingEnv):
         goal_position_radius: float = 0.03,
         length_scale: float = 0.03,
         reward: RewardWeights | dict | None = None,
+        clock_periods=(),
         shape_degree: int = 4,
         shape_lambda: float = 1e-7,
         shape_every: int = 10,
@@ -192,6 +195,7 @@ class PlateRollEnv(RollingEnv):
             goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
             position_threshold=position_threshold, goal_position_radius=goal_position_radius,
             length_scale=length_scale, reward=RewardWeights.from_value(reward),
+            clock_periods=clock_periods,
         )
         if objects_per_family is not None and (
             isinstance(objects_per_family, bool) or not isinstance(objects_per_family, int)

@@ -109,6 +109,11 @@ class TaskConfig:
     """ℓ, normalizing lengths in observations and the position reward (m)."""
     reward: RewardWeights = field(default_factory=RewardWeights)
     """The reward weights."""
+    clock_periods: tuple[int, ...] = ()
+    """Periods P (steps) of clock features (sin, cos)(2π t/P) in the observation; () none.
+    Time-varying features: a driftless system like the plates is not asymptotically stabilized
+    by a smooth time-invariant feedback (Brockett's condition); a clock lets a smooth policy
+    be a time-varying one."""
 
     def __post_init__(self):
         for name in ("dt", "max_speed", "success_threshold", "position_threshold",
@@ -128,6 +133,18 @@ class TaskConfig:
             raise InvalidInputError(
                 f"goal_max_angle must be None or in (0, π] rad, got {self.goal_max_angle!r}"
             )
+        periods = self.clock_periods
+        if isinstance(periods, int | np.integer):
+            periods = (periods,)
+        try:
+            ok = not isinstance(periods, str) and all(
+                not isinstance(p, bool) and int(p) == p and p >= 2 for p in periods)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InvalidInputError(f"clock_periods must be a list of integers ≥ 2 (steps), got "
+                                    f"{self.clock_periods!r}")
+        object.__setattr__(self, "clock_periods", tuple(int(p) for p in periods))
         if not isinstance(self.reward, RewardWeights):
             object.__setattr__(self, "reward", RewardWeights.from_value(self.reward))
 
