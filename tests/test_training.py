@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from rollrl.envs.objects import object_set
 from rollrl.errors import InvalidInputError
 from rollrl.training import ConfigError, RunError, load_agent, load_config, train
 
@@ -277,3 +278,15 @@ def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
     planner_env = _env_for(suite, "continuation-replan", kwargs)
     assert agent_env.unwrapped.core.residual and agent_env.unwrapped.core.planner is not None
     assert not planner_env.unwrapped.core.residual and planner_env.unwrapped.core.planner is None
+
+
+def test_plateroll_suites_fix_the_object_set_whatever_the_agent_trained_on():
+    from rollrl.evaluation.headtohead import _env_for
+    from rollrl.evaluation.suites import get_suite
+
+    trained_on = {"objects_per_family": 40, "shape_degree": 0}
+    test = _env_for(get_suite("plateroll-test"), "agent", trained_on).unwrapped.core
+    train = _env_for(get_suite("plateroll-train"), "agent", trained_on).unwrapped.core
+    assert [o.name for o in test.objects] == [o.name for o in object_set("mixed", "test")]
+    assert [o.name for o in train.objects] == [o.name for o in object_set("mixed", "train")]
+    assert test.shape_degree == 0  # the agent's own observation settings are kept

@@ -29,7 +29,8 @@ class Suite:
     env_id: str
     """Gymnasium id."""
     env_kwargs: dict = field(default_factory=dict)
-    """Arguments that define the task (they override a checkpoint's own env arguments)."""
+    """Arguments that define the task (they override a checkpoint's own env arguments: the
+    PlateRoll suites fix the object set, whatever set the agent was trained on)."""
     episodes: int = 200
     """Default number of episodes."""
     seed: int = 0
@@ -93,7 +94,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-test",
             "rollrl/PlateRoll-v0",
-            {"split": "test"},
+            {"split": "test", "objects_per_family": None},
             200,
             2001,
             "held-out convex objects (test split), sensing observations, success < 0.1 rad",
@@ -101,7 +102,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-train",
             "rollrl/PlateRoll-v0",
-            {"split": "train"},
+            {"split": "train", "objects_per_family": None},
             200,
             2002,
             "training objects, sensing observations, success < 0.1 rad",
@@ -109,7 +110,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-mujoco-test",
             "rollrl/PlateRollMuJoCo-v0",
-            {"split": "test"},
+            {"split": "test", "objects_per_family": None},
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
