@@ -280,13 +280,20 @@ def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
     assert not planner_env.unwrapped.core.residual and planner_env.unwrapped.core.planner is None
 
 
-def test_plateroll_suites_fix_the_object_set_whatever_the_agent_trained_on():
+def test_plate_suites_fix_the_task_whatever_the_agent_trained_on():
     from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite
 
-    trained_on = {"objects_per_family": 40, "shape_degree": 0}
+    trained_on = {"objects_per_family": 40, "shape_degree": 0, "max_steps": 300,
+                  "goal_max_angle": 0.5, "success_threshold": 0.3}
     test = _env_for(get_suite("plateroll-test"), "agent", trained_on).unwrapped.core
     train = _env_for(get_suite("plateroll-train"), "agent", trained_on).unwrapped.core
     assert [o.name for o in test.objects] == [o.name for o in object_set("mixed", "test")]
     assert [o.name for o in train.objects] == [o.name for o in object_set("mixed", "train")]
     assert test.shape_degree == 0  # the agent's own observation settings are kept
+    assert (test.task.max_steps, test.task.goal_max_angle, test.task.success_threshold) == (
+        100, None, 0.1)
+    for name, steps, tol in (("plateball-test", 80, 0.1), ("plateball-tight-test", 120, 0.02)):
+        env = _env_for(get_suite(name), "agent", {"max_steps": 300, "success_threshold": 0.3})
+        task = env.unwrapped.core.task
+        assert (task.max_steps, task.success_threshold, task.goal_max_angle) == (steps, tol, None)

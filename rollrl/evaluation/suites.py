@@ -30,7 +30,8 @@ class Suite:
     """Gymnasium id."""
     env_kwargs: dict = field(default_factory=dict)
     """Arguments that define the task (they override a checkpoint's own env arguments: the
-    PlateRoll suites fix the object set, whatever set the agent was trained on)."""
+    plate suites fix the time limit, tolerance, goals and object set, whatever the agent was
+    trained on)."""
     episodes: int = 200
     """Default number of episodes."""
     seed: int = 0
@@ -72,13 +73,19 @@ class PolyRollSuite(Suite):
                                           else {})
 
 
+# What defines a plate task (a checkpoint's own values are overridden, so every agent and
+# planner is judged on the same episodes, time limit and tolerance).
+_PLATE_TASK = {"dt": 0.15, "max_speed": 0.1, "goal_max_angle": None, "position_goal": False}
+_PLATEROLL = {**_PLATE_TASK, "max_steps": 100, "success_threshold": 0.1,
+              "object_set": "mixed", "objects_per_family": None}
+
 SUITES: dict[str, Suite] = {
     s.name: s
     for s in (
         Suite(
             "plateball-test",
             "rollrl/PlateBall-v0",
-            {"success_threshold": 0.1},
+            {**_PLATE_TASK, "radius": 0.03, "max_steps": 80, "success_threshold": 0.1},
             200,
             1001,
             "sphere r = 30 mm, start and goal uniform on SO(3), success < 0.1 rad",
@@ -86,7 +93,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateball-tight-test",
             "rollrl/PlateBall-v0",
-            {"success_threshold": 0.02, "max_steps": 120},
+            {**_PLATE_TASK, "radius": 0.03, "max_steps": 120, "success_threshold": 0.02},
             200,
             1002,
             "sphere, uniform SO(3) goals, success < 0.02 rad, 120 steps",
@@ -94,7 +101,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-test",
             "rollrl/PlateRoll-v0",
-            {"split": "test", "objects_per_family": None},
+            {**_PLATEROLL, "split": "test"},
             200,
             2001,
             "held-out convex objects (test split), sensing observations, success < 0.1 rad",
@@ -102,7 +109,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-train",
             "rollrl/PlateRoll-v0",
-            {"split": "train", "objects_per_family": None},
+            {**_PLATEROLL, "split": "train"},
             200,
             2002,
             "training objects, sensing observations, success < 0.1 rad",
@@ -110,7 +117,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-mujoco-test",
             "rollrl/PlateRollMuJoCo-v0",
-            {"split": "test", "objects_per_family": None},
+            {**_PLATEROLL, "split": "test"},
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
