@@ -291,6 +291,10 @@ def test_plate_suites_fix_the_task_whatever_the_agent_trained_on():
     assert [o.name for o in test.objects] == [o.name for o in object_set("mixed", "test")]
     assert [o.name for o in train.objects] == [o.name for o in object_set("mixed", "train")]
     assert test.shape_degree == 0  # the agent's own observation settings are kept
+    wide = _env_for(get_suite("plateroll-test-wide"), "agent", trained_on).unwrapped.core
+    assert len(wide.objects) == 384 and not {o.name for o in wide.objects} & {
+        o.name for o in object_set("mixed", "train", 128)}
+    assert [o.name for o in wide.objects[:24]] == [o.name for o in test.objects]
     assert (test.task.max_steps, test.task.goal_max_angle, test.task.success_threshold) == (
         100, None, 0.1)
     for name, steps, tol in (("plateball-test", 80, 0.1), ("plateball-tight-test", 120, 0.02)):

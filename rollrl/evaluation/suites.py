@@ -107,6 +107,15 @@ SUITES: dict[str, Suite] = {
             "held-out convex objects (test split), sensing observations, success < 0.1 rad",
         ),
         Suite(
+            "plateroll-test-wide",
+            "rollrl/PlateRoll-v0",
+            {**_PLATEROLL, "split": "test", "objects_per_family": 128},
+            384,
+            2003,
+            "384 held-out objects (the test stream at 128 per family; plateroll-test's 24 "
+            "first), one episode each: less dependent on a few hard shapes",
+        ),
+        Suite(
             "plateroll-train",
             "rollrl/PlateRoll-v0",
             {**_PLATEROLL, "split": "train"},
