@@ -41,7 +41,13 @@ def main(argv: list[str] | None = None) -> int:
         help="record the first episode of each contender for the rerun viewer",
     )
     parser.add_argument("--best", action="store_true", help="use the best periodic-eval weights")
-    parser.add_argument("--seed", type=int, default=0, help="seed of random contenders/planners")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of random contenders/planners and of --stochastic actions")
+    parser.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="sample the agent's actions from its policy (default: its mean action)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
 
@@ -61,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
             best=args.best,
             seed=args.seed,
             progress=not args.no_progress,
+            stochastic=args.stochastic,
         )
     except RollrlError as exc:
         print(f"eval.py: error: {exc}", file=sys.stderr)

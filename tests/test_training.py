@@ -165,6 +165,19 @@ def test_head_to_head_writes_the_results(tiny_config, tmp_path):
         again["contenders"]["agent"]["final_error_median"]
         == data["contenders"]["agent"]["final_error_median"]
     )
+    # Sampled actions (--stochastic): reproducible with the seed, and not the mean action.
+    sampled = [
+        evaluate(checkpoint=run, episodes=3, compare=[], out=tmp_path / f"st{i}", seed=5,
+                 stochastic=True, progress=False)
+        for i in range(2)
+    ]
+    assert sampled[0][0]["deterministic"] is False and data["deterministic"] is True
+    runs = [json.loads((out_ / "episodes.json").read_text())["agent"] for _, out_ in sampled]
+    keys = ("success", "final_error", "plate_travel", "steps", "errors")
+    assert [[e[k] for k in keys] for e in runs[0]] == [[e[k] for k in keys] for e in runs[1]]
+    assert sampled[0][0]["contenders"]["agent"]["final_error_median"] != data["contenders"][
+        "agent"]["final_error_median"]
+    assert "sampled from its policy (seed 5)" in (sampled[0][1] / "results.md").read_text()
     with pytest.raises(InvalidInputError, match="unknown suite"):
         evaluate(compare=["random"], suite="nope", progress=False)
     with pytest.raises(InvalidInputError, match=r"trained on rollrl/PlateBall-v0"):

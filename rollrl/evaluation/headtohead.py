@@ -77,9 +77,19 @@ def run_contender(
     recorder=None,
     record_episodes: int = 0,
     progress: bool = True,
+    deterministic: bool = True,
 ) -> list[EpisodeRecord]:
-    """Run one contender on the first ``episodes`` episodes of the suite."""
+    """Run one contender on the first ``episodes`` episodes of the suite.
+
+    ``deterministic=False`` samples the agent's actions from its policy distribution (torch's
+    generator seeded with ``seed`` first, so a run is reproducible); planners and baselines
+    ignore it.
+    """
     env = _env_for(suite, name, env_kwargs)
+    if not deterministic and spec(name).name == "agent":
+        import torch
+
+        torch.manual_seed(seed)
     if "PlateRoll" in suite.env_id:
         n_objects = len(env.unwrapped.core.objects)
     else:  # PolyRoll's parts; None for the sphere
@@ -99,7 +109,7 @@ def run_contender(
         while not done:
             t0 = time.perf_counter()
             action, state = policy.predict(
-                obs, state=state, episode_start=np.array([first]), deterministic=True
+                obs, state=state, episode_start=np.array([first]), deterministic=deterministic
             )
             first = False
             dt_decision = time.perf_counter() - t0
@@ -158,8 +168,11 @@ def _record_step(recorder, env, info, step):
 def markdown_table(results: dict) -> str:
     """The results as a markdown table."""
     unit = results.get("error_unit", "rad")
+    actions = "" if results.get("deterministic", True) else (
+        f"; the agent's actions sampled from its policy (seed {results.get('seed', 0)})")
     lines = [
-        f"Suite `{results['suite']}` ({results['episodes']} episodes): {results['description']}",
+        f"Suite `{results['suite']}` ({results['episodes']} episodes): {results['description']}"
+        f"{actions}",
         "",
         f"| contender | success | final error median ({unit}) | p90 ({unit}) | plate travel "
         "median (m)"

@@ -20,6 +20,7 @@ def evaluate(
     best: bool = False,
     seed: int = 0,
     progress: bool = True,
+    stochastic: bool = False,
 ) -> tuple[dict, Path]:
     """Run the contenders on a suite and write results.json, results.md, results.png.
 
@@ -31,8 +32,10 @@ def evaluate(
         out: output folder; default ``CHECKPOINT/eval-SUITE`` or ``results/SUITE``.
         rerun: write the first episode of each contender to this .rrd file.
         best: evaluate the best periodic-evaluation weights of the checkpoint.
-        seed: seed of random contenders and planners.
+        seed: seed of random contenders and planners (and of the agent's sampled actions).
         progress: progress bars.
+        stochastic: sample the agent's actions from its policy instead of taking the mean
+            (SB3's ``deterministic=False``; reproducible with ``seed``).
 
     Returns:
         (results dict, output folder).
@@ -86,6 +89,7 @@ def evaluate(
             recorder=recorder,
             record_episodes=1,
             progress=progress,
+            deterministic=not stochastic,
         )
     if recorder is not None:
         recorder.close()
@@ -104,6 +108,8 @@ def evaluate(
         "error_label": f"final {s.error_key.removeprefix('final_').replace('_', ' ')} "
         f"({s.error_unit})",
         "checkpoint": str(checkpoint) if checkpoint else None,
+        "deterministic": not stochastic,
+        "seed": seed,
         "contenders": {n: summarize(r) for n, r in records.items()},
     }
     if out is None:
