@@ -26,7 +26,11 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--checkpoint", metavar="DIR", help="a run folder written by train.py")
-    parser.add_argument("--episodes", type=int, help="episodes (default: the config's/suite's)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        help="episodes (default: the config's eval.episodes on its own suite, else the suite's)",
+    )
     parser.add_argument("--suite", help="task suite (default: the checkpoint config's)")
     parser.add_argument(
         "--compare",

@@ -125,8 +125,9 @@ def test_checkpoint_errors_are_clear(tiny_config, tmp_path):
         load_agent(run)
 
 
-def test_head_to_head_writes_the_results(tiny_config, tmp_path):
+def test_head_to_head_writes_the_results(tiny_config, tmp_path, monkeypatch):
     from rollrl.evaluation import evaluate
+    from rollrl.evaluation.suites import SUITES, Suite
 
     run = train(tiny_config, tmp_path / "r", progress=False)
     _, out = evaluate(
@@ -165,6 +166,11 @@ def test_head_to_head_writes_the_results(tiny_config, tmp_path):
         again["contenders"]["agent"]["final_error_median"]
         == data["contenders"]["agent"]["final_error_median"]
     )
+    # The config's eval.episodes (3) are for its own suite; another suite runs its own number.
+    monkeypatch.setitem(SUITES, "two", Suite("two", "rollrl/PlateBall-v0", {}, 2, 7, "two"))
+    other, _ = evaluate(checkpoint=run, suite="two", compare=[], out=tmp_path / "two",
+                        progress=False)
+    assert other["episodes"] == 2 and data["episodes"] == 3
     # Sampled actions (--stochastic): reproducible with the seed, and not the mean action.
     sampled = [
         evaluate(checkpoint=run, episodes=3, compare=[], out=tmp_path / f"st{i}", seed=5,

@@ -28,7 +28,8 @@ def evaluate(
         checkpoint: a run folder; its agent is the contender ``agent``.
         suite: suite name; default the checkpoint config's ``eval.suite`` (or plateball-test).
         compare: other contenders; default the config's ``eval.compare``.
-        episodes: episodes of the suite; default the config's (or the suite's).
+        episodes: episodes of the suite; default the config's ``eval.episodes`` on the config's
+            suite, the suite's own number on any other.
         out: output folder; default ``CHECKPOINT/eval-SUITE`` or ``results/SUITE``.
         rerun: write the first episode of each contender to this .rrd file.
         best: evaluate the best periodic-evaluation weights of the checkpoint.
@@ -47,9 +48,10 @@ def evaluate(
 
         agent = load_agent(checkpoint, best=best)
         cfg = agent.config
+        if suite is None or suite == cfg.eval.suite:  # the config's episodes are for its suite
+            episodes = episodes or cfg.eval.episodes
         suite = suite or cfg.eval.suite
         compare = cfg.eval.compare if compare is None else compare
-        episodes = episodes or cfg.eval.episodes
         env_kwargs = dict(cfg.env.kwargs)
         env_kwargs.pop("split", None)
     if suite is None:
