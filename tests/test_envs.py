@@ -42,6 +42,7 @@ CASES = [
     ("rollrl/PlateRoll-v0", {}),
     ("rollrl/PlateRoll-v0", {"privileged": True, "object_set": "star"}),
     ("rollrl/PlateRoll-v0", {"shape_degree": 0}),
+    ("rollrl/PlateRoll-v0", {"world_shape": True, "critic_state": True, "object_set": "wide"}),
     ("rollrl/PlateRoll-v0", {"sensor_noise": {"force_std": 0.02, "torque_std": 2e-4},
                              "position_goal": True}),
     ("rollrl/PlateRollMuJoCo-v0", {"object_set": "ellipsoids"}),

@@ -46,6 +46,8 @@ from rollrl.envs.task import (
     check_start_position,
 )
 from rollrl.errors import InvalidInputError, RollrlError
+from rollrl.geometry.harmonics import degree_from_count
+from rollrl.geometry.radial import harmonic_radius, shape_operator
 from rollrl.geometry.so3 import exp_so3, matrix_to_quat, quat_to_matrix, quat_to_rotvec
 from rollrl.planning import OrientationContactGoal, OrientationGoal
 
@@ -58,6 +60,15 @@ object set)."""
 
 _CLIP = 10.0
 """Bound of the length-normalized observation fields (values are clipped into ±_CLIP)."""
+
+WORLD_DIRECTIONS = np.concatenate([
+    np.vstack([np.eye(3), -np.eye(3)]),
+    np.array([(x, y, z) for x in (1, -1) for y in (1, -1) for z in (1, -1)]) / np.sqrt(3.0),
+])
+"""The 14 fixed world directions d_k of ``shape_world`` (±axes, then the 8 cube diagonals)."""
+
+CRITIC_STATE_SIZE = 3 + 4 + 3 + 3 + len(WORLD_DIRECTIONS) + 6
+"""Size of the ``critic_state`` field (:meth:`RollingCore.observe`)."""
 
 
 @dataclass(frozen=True)
@@ -381,6 +392,8 @@ class RollingCore:
         sensor_noise=None,
         planner: PlannerConfig | None = None,
         residual: bool = False,
+        world_shape: bool = False,
+        critic_state: bool = False,
     ):
         if residual and planner is None:
             raise InvalidInputError("residual=True needs a planner (planner='continuation')")
@@ -398,11 +411,20 @@ class RollingCore:
         # Sensor periods per control step (one physics call each; 1 without sensing).
         self.readings_per_step = 1 if self.sensing is None else sensing.readings_per_step(task.dt)
         self.shape_degree = shape_degree
+        if (world_shape or critic_state) and shape_degree is None:
+            raise InvalidInputError("world_shape and critic_state need a body to observe "
+                                    "(PlateRoll-v0); this env has no shape")
+        self.world_shape = bool(world_shape)
+        self.critic_state = bool(critic_state)
         if shape_degree is not None:
             from rollrl.envs.objects import ObjectSet
 
-            true = ObjectSet("", "", self.objects).coefficients(shape_degree)
-            self._true_shape = true / (task.length_scale * np.sqrt(4 * np.pi))
+            bodies = ObjectSet("", "", self.objects)
+            self._true_coefficients = bodies.coefficients(shape_degree)  # m, observed degree
+            self._true_shape = self._true_coefficients / (task.length_scale * np.sqrt(4 * np.pi))
+            # The critic's truth: every body at the largest degree any of them has.
+            self._full_coefficients = bodies.coefficients(
+                max(degree_from_count(o.coefficients.shape[0]) for o in self.objects))
         self.planner = (
             None if planner is None
             else InEnvPlanner(planner, B, task.dt, task.max_speed, task.success_threshold)
@@ -469,9 +491,51 @@ class RollingCore:
             ]
             if self.sensing is not None and self.sensing.config.observe_pose_residual:
                 f.append(ObservationField("pose_residual", 2, 0.0, _CLIP))
+            if self.world_shape:
+                f += [
+                    ObservationField("shape_world", len(WORLD_DIRECTIONS), 0.0, _CLIP),
+                    ObservationField("contact_curvature", 6, -_CLIP, _CLIP),
+                ]
         if self.planner is not None:
             f.append(ObservationField("planner_action", 2, -1.0, 1.0))
+        if self.critic_state:  # last: an asymmetric actor drops the trailing columns
+            f.append(ObservationField("critic_state", CRITIC_STATE_SIZE, -_CLIP, _CLIP))
         return ObservationLayout(f)
+
+    @property
+    def actor_size(self) -> int:
+        """Leading observation columns an actor may see (all but ``critic_state``)."""
+        L = self.layout
+        return L.size - (CRITIC_STATE_SIZE if self.critic_state else 0)
+
+    def _world_geometry(self, F, R, o, c_up, c_low) -> np.ndarray:
+        """``shape_world`` and ``contact_curvature`` of one body per row, [k, 14 + 6].
+
+        F [k, p]: ρ's coefficients (m) in a frame that R [k, 3, 3] and o [k, 3] map to the
+        world (x_world = R x + o); c_up, c_low [k, 3]: the contacts (world).  Columns:
+        ρ(Rᵀd_k)/ℓ at the 14 :data:`WORLD_DIRECTIONS`, then ℓ·(S_xx, S_xy, S_yy) of the
+        shape operator S at the body points along Rᵀ(c − o), rotated to the world
+        (R S Rᵀ; the plates' tangent plane is the world xy), upper contact first.
+        """
+        ell = self.task.length_scale
+        Rt = np.swapaxes(R, 1, 2)
+        k = F.shape[0]
+        dirs = np.einsum("kij,mj->kmi", Rt, WORLD_DIRECTIONS)
+        radii = harmonic_radius(F, dirs) / ell
+        u = np.einsum("kij,knj->kni", Rt, np.stack([c_up, c_low], axis=1) - o[:, None])
+        F2 = np.repeat(F, 2, axis=0)
+        _, S = shape_operator(lambda pts: harmonic_radius(F2, pts), u.reshape(2 * k, 3))
+        R2 = np.repeat(R, 2, axis=0)
+        Sw = R2 @ S @ np.swapaxes(R2, 1, 2)
+        curv = ell * np.stack([Sw[:, 0, 0], Sw[:, 0, 1], Sw[:, 1, 1]], axis=1).reshape(k, 6)
+        return np.concatenate([radii, curv], axis=1)
+
+    def _true_geometry(self, sl, F) -> np.ndarray:
+        """:meth:`_world_geometry` of the true bodies (coefficients F per object) at rows sl."""
+        c_top, c_bot = self.physics.contacts()
+        obj = self.physics.object_index[sl]
+        return self._world_geometry(F[obj], self.physics.rotation()[sl],
+                                    self.physics.position()[sl], c_top[sl], c_bot[sl])
 
     # -- seeding ----------------------------------------------------------------------------------
     def seed(self, rows, seeds) -> None:
@@ -671,10 +735,42 @@ class RollingCore:
                     sigma_theta = np.sqrt(np.trace(s.P[sl, :3, :3], axis1=1, axis2=2) / 3.0)
                     obs[:, L.slices["pose_residual"]] = np.stack([s.residual[sl], sigma_theta],
                                                                  axis=1)
+        if "shape_world" in L:
+            if self.sensing is None:
+                g = self._true_geometry(sl, self._true_coefficients)
+            else:
+                s = self.sensing
+                g = self._world_geometry(s.coefficients[sl], s.pose.R[sl], s.pose.o[sl],
+                                         s.upper[sl], s.lower[sl])
+            n = len(WORLD_DIRECTIONS)
+            obs[:, L.slices["shape_world"]] = g[:, :n]
+            obs[:, L.slices["contact_curvature"]] = g[:, n:]
         if self.planner is not None:
             obs[:, L.slices["planner_action"]] = self.planner.action[sl]
+        if "critic_state" in L:
+            obs[:, L.slices["critic_state"]] = self._critic_state(sl)
         np.clip(obs, L.low, L.high, out=obs)
         return obs.astype(np.float32)
+
+    def _critic_state(self, sl) -> np.ndarray:
+        """The truth an asymmetric critic sees, [k, CRITIC_STATE_SIZE].
+
+        True e = log(R_g Rᵀ) (3) and its quaternion (4), the true contact axis (c_top − c_bot)/ℓ
+        (3), the rotation vector of the pose estimate's error R̂ R₀ Rᵀ (3; zeros without
+        sensing), and :meth:`_world_geometry` of
+        the true body at its full degree (14 + 6).
+        """
+        R = self.physics.rotation()[sl]
+        q = matrix_to_quat(self.R_goal[sl] @ np.swapaxes(R, 1, 2))
+        c_top, c_bot = self.physics.contacts()
+        axis = (c_top[sl] - c_bot[sl]) / self.task.length_scale
+        if self.sensing is None:
+            est = np.zeros((axis.shape[0], 3))
+        else:  # R̂ estimates R R₀ᵀ: its error is R̂ R₀ Rᵀ
+            est = quat_to_rotvec(matrix_to_quat(
+                self.sensing.pose.R[sl] @ self.R_start[sl] @ np.swapaxes(R, 1, 2)))
+        geo = self._true_geometry(sl, self._full_coefficients)
+        return np.concatenate([quat_to_rotvec(q), q, axis, est, geo], axis=1)
 
     # -- step -------------------------------------------------------------------------------------
     def check_action(self, action) -> np.ndarray:

@@ -90,9 +90,23 @@ SPLITS = ("train", "test")
 
 DEFAULT_COUNTS = {"train": 32, "test": 8}
 """Bodies per family in each split unless a count is given."""
-_FAMILY_IDS = {"sphere": 0, "ellipsoids": 1, "superellipsoids": 2, "star": 3}
-FAMILIES = (*_FAMILY_IDS, "mixed")
+_FAMILY_IDS = {"sphere": 0, "ellipsoids": 1, "superellipsoids": 2, "star": 3,
+               "ellipsoids-wide": 4, "superellipsoids-wide": 5, "eggs": 6}
+WIDE_FAMILIES = ("ellipsoids-wide", "superellipsoids-wide", "eggs")
+"""The families of aspect ratio up to 4 and semi-axes of 10 to 55 mm (issue 13)."""
+FAMILIES = (*_FAMILY_IDS, "mixed", "wide", "hard")
 """Names accepted by :func:`object_set`."""
+
+WIDE_LONG_AXIS = (0.02, 0.055)
+"""Range of the longest semi-axis (m) of the wide families."""
+WIDE_MIN_AXIS = 0.010
+"""The shortest semi-axis (m) a wide-family body may have."""
+WIDE_MAX_ASPECT = 4.0
+"""The largest aspect ratio (longest / shortest semi-axis) of the wide families."""
+HARD_ASPECT = 2.5
+"""A body is *hard* (set ``"hard"``) with aspect ratio ρ_max/ρ_min ≥ this ..."""
+HARD_SIZE = (0.0125, 0.05)
+"""... or at the size extremes: ρ_min below the first or ρ_max above the second bound (m)."""
 
 
 @dataclass(frozen=True)
@@ -152,8 +166,80 @@ def _well_convex(s: StarSurface) -> bool:
     return bool(s.is_convex and s.convexity.min_curvature * s.max_radius >= MIN_CONVEXITY)
 
 
+def _wide_axes(rng: np.random.Generator) -> tuple[float, float, float] | None:
+    """Semi-axes (a, b, c) of a wide-family body, or None below :data:`WIDE_MIN_AXIS`.
+
+    Longest L ~ U(:data:`WIDE_LONG_AXIS`), aspect ~ log-uniform on [1, 4], the middle axis
+    log-uniform between; the axes in random order.
+    """
+    L = rng.uniform(*WIDE_LONG_AXIS)
+    aspect = np.exp(rng.uniform(0.0, np.log(WIDE_MAX_ASPECT)))
+    middle = aspect ** rng.uniform(0.0, 1.0)
+    axes = np.array([L, L / middle, L / aspect])[rng.permutation(3)]
+    if axes.min() < WIDE_MIN_AXIS:
+        return None
+    return tuple(float(a) for a in axes)
+
+
+def aspect_ratio(obj: RollingObject) -> float:
+    """ρ_max/ρ_min of a body (exact for ellipsoids, on a fine grid otherwise)."""
+    if obj.semi_axes is not None:
+        return max(obj.semi_axes) / min(obj.semi_axes)
+    rho = _grid_radius(obj)
+    return float(rho.max() / rho.min())
+
+
+def _grid_radius(obj: RollingObject) -> np.ndarray:
+    f = obj.coefficients[: _ASPECT_Y.shape[1]]
+    return _ASPECT_Y[:, : f.shape[0]] @ f
+
+
+def min_radius(obj: RollingObject) -> float:
+    """ρ_min of a body (m; exact for ellipsoids, on a fine grid otherwise)."""
+    if obj.semi_axes is not None:
+        return min(obj.semi_axes)
+    return float(_grid_radius(obj).min())
+
+
+def is_hard(obj: RollingObject) -> bool:
+    """Aspect ratio ≥ :data:`HARD_ASPECT`, or ρ_min or ρ_max outside :data:`HARD_SIZE`."""
+    return (aspect_ratio(obj) >= HARD_ASPECT or min_radius(obj) < HARD_SIZE[0]
+            or obj.max_radius > HARD_SIZE[1])
+
+
 def _draw(family: str, rng: np.random.Generator, name: str) -> RollingObject | None:
     """One candidate body of ``family`` (None if rejected as not well convex)."""
+    if family == "ellipsoids-wide":
+        axes = _wide_axes(rng)
+        if axes is None:
+            return None
+        coef = _project(_ellipsoid_rho(*axes), 6)
+        return RollingObject(
+            name, family, Ellipsoid(axes), axes, coef, max(axes), centrally_symmetric=True
+        )
+    if family in ("superellipsoids-wide", "eggs"):
+        axes = _wide_axes(rng)
+        if axes is None:
+            return None
+        if family == "superellipsoids-wide":  # capsule-, disc- and box-like
+            e1, e2 = rng.uniform(0.7, 1.25, 2)
+            f = _project(_superellipsoid_rho(*axes, e1, e2), 6)
+            l, _ = harmonic_indices(6)
+            f[l % 2 == 1] = 0.0  # even body
+        else:  # an ellipsoid thickened towards one end of its longest axis
+            k = int(np.argmax(axes))
+            taper = rng.uniform(0.1, 0.3)
+            base = _ellipsoid_rho(*(a / (1.0 + taper) for a in axes))  # ρ_max ≤ L
+
+            def egg(u, v):
+                d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)])
+                return base(u, v) * (1.0 + taper * d[k])
+
+            f = _project(egg, 6)
+        s = StarSurface(f, 6, name=name)
+        if not _well_convex(s):
+            return None
+        return RollingObject(name, family, s, None, f, s.max_radius, family != "eggs")
     if family == "ellipsoids":
         axes = tuple(float(a) for a in rng.uniform(0.015, 0.045, 3))
         coef = _project(_ellipsoid_rho(*axes), 6)
@@ -269,11 +355,16 @@ def object_set(name: str = "mixed", split: str = "train", count: int | None = No
             f"{count!r}"
         )
     count = int(count)
-    if name != "mixed":
+    if name not in ("mixed", "wide", "hard"):
         return _family(name, split, count)
-    parts = [_family(f, split, count).objects for f in ("ellipsoids", "superellipsoids", "star")]
-    mixed = tuple(o for group in zip(*parts, strict=True) for o in group)
-    return ObjectSet("mixed", split, mixed)
+    families = ("ellipsoids", "superellipsoids", "star")
+    if name != "mixed":
+        families += WIDE_FAMILIES
+    parts = [_family(f, split, count).objects for f in families]
+    bodies = tuple(o for group in zip(*parts, strict=True) for o in group)
+    if name == "hard":
+        bodies = tuple(o for o in bodies if is_hard(o))
+    return ObjectSet(name, split, bodies)
 
 
 # -- a batch of different bodies as one surface ---------------------------------------------------
@@ -441,6 +532,8 @@ def _fast_support(surf: _RowHarmonics, n: np.ndarray, uv0: np.ndarray, tol: floa
     return uv, ok, points, frame_xy, inv_out
 
 
+_ASPECT_GRID = sphere_quadrature(24)
+_ASPECT_Y = real_sph_harm(6, _ASPECT_GRID.u, _ASPECT_GRID.v).value  # [G, 49]: degrees ≤ 6
 _GRID = sphere_quadrature(12)
 _GRID_UV = np.stack([_GRID.u, _GRID.v], axis=-1)  # [G, 2] cold-start candidates
 _FAST_MAX_ITER = 10

@@ -55,7 +55,8 @@ class PlateRollEnv(RollingEnv):
 
     ## Observation space
 
-    `Box(low, high, (12 + p [+ 2c] [+ 2] [+ 2] [+ 2],), float32)` with p = (shape_degree + 1)².
+    `Box(low, high, (12 + p [+ 2c] [+ 2] [+ 2] [+ 20] [+ 2] [+ 33],), float32)` with
+    p = (shape_degree + 1)².
     R̂ is the estimated rotation since the episode start (integrated from the located contacts and
     the plate motion; with ``privileged`` the true R R₀ᵀ), ΔR_g = R_g R₀ᵀ the goal rotation the
     episode asks for (a task input: no absolute body frame exists for an unknown object), and
@@ -72,10 +73,14 @@ class PlateRollEnv(RollingEnv):
     | p | `shape` | f/(ℓ√(4π)), the reconstruction of ρ ³ ⁴ | −10 | 10 | – |
     | 1 | `coverage` | fraction of the sphere of directions sampled ³ | 0 | 1 | – |
     | (2) | `pose_residual` | pose correction's normalized residual, σ_θ ⁶ | 0 | 10 | –, rad |
+    | (14) | `shape_world` | ρ̂(R̂ᵀd_k)/ℓ: radius along 14 world directions ⁷ | 0 | 10 | ℓ |
+    | (6) | `contact_curvature` | ℓ·(S_xx, S_xy, S_yy), upper then lower contact ⁷ | −10 | 10 | – |
     | (2) | `planner_action` | the in-env planner's next action ² | −1 | 1 | – |
+    | (33) | `critic_state` | the truth, for an asymmetric critic only ⁸ | −10 | 10 | mixed |
 
     In this order.  ¹ only with ``position_goal``; ² only with ``planner``; ⁶ only with
-    ``observe_pose_residual`` (sensing only); ³ with
+    ``observe_pose_residual`` (sensing only); ⁷ only with ``world_shape``; ⁸ only with
+    ``critic_state``; ³ with
     ``privileged``: the true contacts, the true body-frame coefficients, and 1; ⁴ in the
     estimate's frame: world axes at the episode start, origin at the midpoint of the first
     located contacts.  Entries are clipped into the bounds.
@@ -83,6 +88,21 @@ class PlateRollEnv(RollingEnv):
     The reconstruction is refitted every ``shape_every`` steps (λ = ``shape_lambda``); until a
     fit exists (fewer samples than coefficients) ``shape`` is the sphere of the mean sample
     radius.  A reading without a located contact keeps the last located contacts.
+
+    ⁷ The reconstruction (the true body's degree-N projection with ``privileged``) placed in the
+    world by the pose estimate (the true pose): its radius ρ̂ at the body directions R̂ᵀd_k of
+    the fixed world directions :data:`~rollrl.envs.core.WORLD_DIRECTIONS` (±x, ±y, ±z, then the
+    8 cube diagonals), and its shape operator S (:func:`rollrl.geometry.radial.shape_operator`)
+    at the body directions of both located contacts, rotated to the world: the plates' plane
+    is the world xy, so these are the contact curvature forms that Montana's equations turn
+    into contact motion (docs/design.md §3.2).  ``shape`` holds the same body in the estimate's
+    frame, where the policy cannot place it.
+
+    ⁸ The true e (3) and its quaternion (4), the true contact axis /ℓ (3), the rotation vector
+    of the pose estimate's error (3; zeros with ``privileged``) and the true body's
+    ``shape_world`` and ``contact_curvature`` at its full degree (20).  For asymmetric
+    actor–critic training only (``policy.asymmetric`` in a training config): the actor drops
+    these trailing columns, so the deployed policy sees sensing alone.
 
     ## Rewards
 
@@ -147,6 +167,8 @@ class PlateRollEnv(RollingEnv):
     | `singular_ratio` | 0.05 | the singularity rule's d_z/|d| threshold |
     | `physics` | "analytic" | "analytic" or "mujoco" (= `PlateRollMuJoCo-v0`) |
     | `mujoco_timestep` | 0.001 | MuJoCo's step (s), mujoco only: ≤ solref/2 (2 ms), dividing dt |
+    | `world_shape` | False | the shape in the world frame (`shape_world`, `contact_curvature`) ⁷ |
+    | `critic_state` | False | append the true state for an asymmetric critic (`critic_state`) ⁸ |
     | `render_mode` | None | None, `"rgb_array"` or `"human"` (`rollrl.envs.render`) |
 
     ¹ With an object file, `split` None takes every body of the file, a name only the bodies
@@ -213,6 +235,8 @@ class PlateRollEnv(RollingEnv):
         residual: bool = False,
         physics: str = "analytic",
         mujoco_timestep: float = 1e-3,
+        world_shape: bool = False,
+        critic_state: bool = False,
     ) -> RollingCore:
         """The batched core of ``num_envs`` PlateRoll sub-envs (arguments: the class doc)."""
         if physics not in PHYSICS:
@@ -265,6 +289,7 @@ class PlateRollEnv(RollingEnv):
             task, backend, objects_named=True, privileged=bool(privileged), sensing=sensing,
             shape_degree=sensing.shape_degree, sensor_noise=noise_model(sensor_noise),
             planner=PlannerConfig.from_value(planner), residual=bool(residual),
+            world_shape=bool(world_shape), critic_state=bool(critic_state),
         )
 
 

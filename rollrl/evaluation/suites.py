@@ -116,6 +116,15 @@ SUITES: dict[str, Suite] = {
             "first), one episode each: less dependent on a few hard shapes",
         ),
         Suite(
+            "plateroll-test-hard",
+            "rollrl/PlateRoll-v0",
+            {**_PLATEROLL, "object_set": "hard", "split": "test", "objects_per_family": 64},
+            200,
+            2004,
+            "held-out bodies of the wide families' test stream (64 per family) that are hard: "
+            "aspect ratio ≥ 2.5 or a radius below 12.5 mm or above 50 mm",
+        ),
+        Suite(
             "plateroll-train",
             "rollrl/PlateRoll-v0",
             {**_PLATEROLL, "split": "train"},

@@ -62,6 +62,9 @@ class PolicyConfig:
     """LSTM state size, with ``recurrent``."""
     log_std_init: float = 0.0
     """Initial log σ of the Gaussian action noise (SB3's default 0: σ = 1 on actions in ±1)."""
+    asymmetric: bool = False
+    """Asymmetric actor–critic: the actor drops the env's ``critic_state`` field, the critic sees
+    it (needs ``env.kwargs.critic_state: true``; :mod:`rollrl.training.policies`)."""
 
     def __post_init__(self):
         _check(_finite(self.log_std_init), "policy.log_std_init", "a finite number",
@@ -439,6 +442,12 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
     except (_Error, TypeError, ValueError) as exc:
         raise _Invalid(f"env {cfg.env.id} (env.id, env.kwargs): {exc}") from None
     try:
+        if cfg.policy.asymmetric and not getattr(getattr(venv, "core", None), "critic_state",
+                                                 False):
+            raise _Invalid(
+                f"policy.asymmetric needs an env with a critic_state field: set "
+                f"env.kwargs.critic_state: true ({cfg.env.id})"
+            )
         if cfg.curriculum.field and not hasattr(venv, "set_task"):
             raise _Invalid(
                 f"curriculum.field {cfg.curriculum.field!r}: {cfg.env.id} has no task to "
@@ -446,6 +455,9 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
             )
     finally:
         venv.close()
+    if cfg.policy.asymmetric and cfg.policy.recurrent:
+        raise _Invalid("policy.asymmetric with policy.recurrent: the asymmetric actor–critic is "
+                       "feed-forward only (set one of them false)")
     if cfg.imitation.demo_steps and cfg.policy.recurrent:
         raise _Invalid(
             "imitation.demo_steps with policy.recurrent: imitation clones a feed-forward policy "

@@ -160,6 +160,15 @@ def algorithm(cfg: ExperimentConfig) -> type[PPO]:
     return RecurrentPPO
 
 
+def _rolling_core(venv: VecEnv):
+    """The RollingCore under SB3 wrappers (VecNormalize, VecMonitor keep theirs in .venv)."""
+    while not hasattr(venv, "core"):
+        if not hasattr(venv, "venv"):
+            raise RunError("policy.asymmetric needs a rollrl rolling env (PlateRoll-v0)")
+        venv = venv.venv
+    return venv.core
+
+
 def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO:
     """A fresh PPO (or RecurrentPPO) model for the config."""
     p = cfg.ppo
@@ -173,8 +182,14 @@ def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO
         policy_kwargs.update(
             lstm_hidden_size=cfg.policy.lstm_hidden_size, n_lstm_layers=1, enable_critic_lstm=True
         )
+    policy: str | type = "MlpLstmPolicy" if cfg.policy.recurrent else "MlpPolicy"
+    if cfg.policy.asymmetric:  # the actor drops the env's trailing critic_state columns
+        from rollrl.training.policies import AsymmetricActorCriticPolicy
+
+        policy = AsymmetricActorCriticPolicy
+        policy_kwargs["actor_size"] = _rolling_core(venv).actor_size
     return algorithm(cfg)(
-        "MlpLstmPolicy" if cfg.policy.recurrent else "MlpPolicy",
+        policy,
         venv,
         learning_rate=p.learning_rate,
         n_steps=p.n_steps,
