@@ -41,7 +41,12 @@ def _main(argv: list[str] | None) -> int:
         epilog=f"suites:\n{suites}\ncontenders: {', '.join(CONTENDERS)}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--checkpoint", metavar="DIR", help="a run folder written by train.py")
+    parser.add_argument(
+        "--checkpoint",
+        metavar="DIR",
+        help="a run folder written by train.py, or one of its training checkpoints "
+        "RUN/checkpoints/step_N (the policy after N steps; needs --out)",
+    )
     parser.add_argument(
         "--episodes",
         type=int,

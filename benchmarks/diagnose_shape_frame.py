@@ -62,7 +62,7 @@ def main() -> None:
                 spread = 1 - np.abs(np.exp(1j * angle[progress.argmax(axis=1)]).mean())
                 rows.append((best.mean(), (best - progress[:, common]).mean(), spread))
             b, r, c = np.mean(rows, axis=0)
-            print(f"| {name} | {b:.4f} | {r:.4f} ({r / b:.0%}) | {c:.2f} |")
+            print(f"| {name} | {b:.4f} | {r:.4f} ({r / b:.0%}) | {abs(c):.2f} |")
 
 
 if __name__ == "__main__":

@@ -102,6 +102,28 @@ def test_resume_trains_a_finished_run_longer(tiny_config, tmp_path):
         train(None, resume=tmp_path / "nothing", progress=False)
 
 
+def test_a_training_checkpoint_loads_as_the_policy_of_its_step(tiny_config, tmp_path):
+    run = train(tiny_config, tmp_path, progress=False)  # checkpoints at 1024 and 2048 steps
+    final, last = load_agent(run), load_agent(run / "checkpoints" / "step_2048")
+    early = load_agent(run / "checkpoints" / "step_1024")
+    obs = np.random.default_rng(0).normal(size=(32, *final.model.observation_space.shape))
+    obs = obs.astype(np.float32)
+    np.testing.assert_array_equal(last.predict(obs)[0], final.predict(obs)[0])
+    assert not np.array_equal(early.predict(obs)[0], final.predict(obs)[0])
+    np.testing.assert_array_equal(last._mean, final._mean)  # the step's normalization
+    assert not np.array_equal(early._mean, final._mean)
+    with pytest.raises(RunError, match="--best is for a finished run"):
+        load_agent(run / "checkpoints" / "step_1024", best=True)
+    from rollrl.errors import InvalidInputError
+    from rollrl.evaluation import evaluate
+
+    with pytest.raises(InvalidInputError, match="give --out"):
+        evaluate(checkpoint=run / "checkpoints" / "step_1024", episodes=1, progress=False)
+    assert sorted(p.name for p in (run / "checkpoints" / "step_1024").iterdir()) == sorted(
+        ["model.pt", "state.json", "normalization.npz", "best_policy.pt",
+         "best_normalization.npz"])
+
+
 def test_checkpoint_errors_are_clear(tiny_config, tmp_path):
     with pytest.raises(RunError, match="does not exist"):
         load_agent(tmp_path / "missing")

@@ -141,6 +141,10 @@ def evaluate(
     for n in names:
         spec(n)  # unknown names fail before any work
     episodes = s.episodes if episodes is None else episodes
+    if out is None and checkpoint and Path(checkpoint).parent.name == "checkpoints":
+        raise InvalidInputError(
+            f"--checkpoint {checkpoint} is a training checkpoint: give --out DIR (eval.py "
+            "writes nothing into a run's checkpoints)")
     if out is None:
         out = Path(checkpoint) / f"eval-{s.name}" if checkpoint else Path("results") / s.name
     out = check_output_folder(out)

@@ -58,12 +58,19 @@ class AgentPolicy:
         )
 
 
+def _is_training_checkpoint(path: Path) -> bool:
+    return path.parent.name == "checkpoints" and path.name.startswith("step_")
+
+
 def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
-    """Load the agent of a finished run folder.
+    """Load the agent of a finished run folder, or of one of its training checkpoints.
 
     Args:
-        run_dir: the run folder (``train.py``'s output).
-        best: load the best periodic-evaluation weights instead of the final ones.
+        run_dir: the run folder (``train.py``'s output), or a checkpoint in it,
+            ``RUN/checkpoints/step_N`` (the policy as it was after N steps; the run may still
+            be training: a checkpoint folder is complete once it has its name).
+        best: load the best periodic-evaluation weights instead of the final ones (run
+            folders only).
 
     Raises:
         RunError: a missing, incomplete or corrupt run folder, or weights that do not fit the
@@ -72,6 +79,15 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
     run = Path(run_dir)
     if not run.exists():
         raise RunError(f"checkpoint {run} does not exist")
+    if _is_training_checkpoint(run):
+        if best:
+            raise RunError(f"{run} is a training checkpoint: --best is for a finished run "
+                           "folder (its best_policy.pt)")
+        from rollrl.training.state import load_checkpoint
+
+        ckpt = load_checkpoint(run)
+        return _build_agent(run, run.parent.parent / "config.yaml", ckpt.tensors["policy"],
+                            run / "model.pt", ckpt.normalization)
     if run.name.endswith(".partial"):
         raise RunError(
             f"{run} is an incomplete run (still training, or interrupted): finish it with "
@@ -83,6 +99,23 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
         if not path.is_file():
             raise RunError(f"{run} is not a complete rollrl run folder: {path.name} is missing")
     try:
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise RunError(f"{weights}: cannot read the weights ({exc}); the file is corrupt") from exc
+    norm_path = run / ("best_normalization.npz" if best else "normalization.npz")
+    norm = None
+    if norm_path.exists():
+        with np.load(norm_path, allow_pickle=False) as data:
+            norm = {k: np.asarray(data[k]) for k in data.files}
+    return _build_agent(run, cfg_path, state, weights, norm, norm_path)
+
+
+def _build_agent(run: Path, cfg_path: Path, state: dict, weights: Path, norm: dict | None,
+                 norm_path: Path | None = None) -> AgentPolicy:
+    """The agent of config ``cfg_path`` with policy ``state`` and normalization ``norm``."""
+    if not cfg_path.is_file():
+        raise RunError(f"{run}: {cfg_path} is missing")
+    try:
         cfg = config_from_dict(yaml.safe_load(cfg_path.read_text()), source=str(cfg_path))
     except (ConfigError, yaml.YAMLError) as exc:
         raise RunError(f"{cfg_path}: unreadable config: {exc}") from exc
@@ -93,23 +126,18 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
         warnings.simplefilter("ignore", UserWarning)
         model = build_model(cfg, venv, None)
     try:
-        state = torch.load(weights, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise RunError(f"{weights}: cannot read the weights ({exc}); the file is corrupt") from exc
-    try:
         model.policy.load_state_dict(state)
     except (RuntimeError, KeyError) as exc:
         raise RunError(
             f"{weights} does not fit {cfg.env.id} with the run's network "
             f"(observation space {venv.observation_space.shape}): {exc}"
         ) from exc
-    norm_path = run / ("best_normalization.npz" if best else "normalization.npz")
     mean = var = None
     clip, eps = 10.0, 1e-8
-    if norm_path.exists():
-        data = np.load(norm_path, allow_pickle=False)
-        mean, var = data["mean"], data["var"]
-        clip, eps = float(data["clip_obs"]), float(data["epsilon"])
+    if norm is not None:
+        norm_path = norm_path or weights.parent / "normalization.npz"
+        mean, var = norm["mean"], norm["var"]
+        clip, eps = float(norm["clip_obs"]), float(norm["epsilon"])
         if mean.shape != venv.observation_space.shape:
             raise RunError(
                 f"{norm_path}: statistics for observations of shape {mean.shape}, but "
