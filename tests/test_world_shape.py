@@ -294,3 +294,26 @@ def test_asymmetric_config_needs_the_critic_state(tmp_path):
     rec.write_text(f"inherit: {base}\npolicy:\n  recurrent: true\n")
     with pytest.raises(ConfigError, match="asymmetric"):
         load_config(rec)
+
+
+def test_results_tables_per_family_and_per_body():
+    from rollrl.evaluation.headtohead import PER_BODY_ROWS, markdown_table
+
+    def row(per_body):
+        return {"success_rate": 0.5, "final_error_median": 0.1, "final_error_p90": 0.2,
+                "plate_travel_median": 0.1, "steps_median": 10, "decision_time_ms_median": 1,
+                "decision_time_ms_max_median": 1, "episode_time_s_median": 1,
+                "per_body": per_body}
+
+    bodies = {"eggs/test/0": {"success_rate": 1.0, "final_error_median": 0.05, "episodes": 3},
+              "eggs/test/1": {"success_rate": 0.0, "final_error_median": 0.5, "episodes": 1},
+              "star/test/0": {"success_rate": 0.5, "final_error_median": 0.1, "episodes": 2}}
+    results = {"suite": "s", "episodes": 6, "description": "d",
+               "contenders": {"agent": row(bodies)}}
+    md = markdown_table(results)
+    assert "| eggs | 2 | 0.750 |" in md  # (3·1 + 1·0)/4 episodes
+    assert "| star | 1 | 0.500 |" in md
+    assert "| eggs/test/1 | 0.00 / 0.5 |" in md
+    many = {f"star/test/{i}": bodies["star/test/0"] for i in range(PER_BODY_ROWS + 1)}
+    md = markdown_table({**results, "contenders": {"agent": row({**many, **bodies})}})
+    assert "Per family" in md and "Per body" not in md

@@ -267,6 +267,40 @@ def per_body_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+PER_BODY_ROWS = 64
+"""Suites with at most this many bodies get the per-body table in results.md (object files
+always)."""
+
+
+def per_family_table(results: dict) -> str:
+    """Success per body family (the name's part before its first "/"), markdown.
+
+    "" if the bodies have no family (object files) or there is only one family.
+    """
+    names = [n for n, r in results["contenders"].items() if "per_body" in r]
+    if not names:
+        return ""
+    first = results["contenders"][names[0]]["per_body"]
+    if not all("/" in b for b in first):
+        return ""
+    families = list(dict.fromkeys(b.split("/")[0] for b in first))
+    if len(families) < 2:
+        return ""
+    lines = ["", "Per family (success rate, episodes weighted; bodies):", "",
+             "| family | bodies | " + " | ".join(names) + " |",
+             "|---|---|" + "---|" * len(names)]
+    for fam in families:
+        cells = []
+        for n in names:
+            rows = [r for b, r in results["contenders"][n]["per_body"].items()
+                    if b.split("/")[0] == fam]
+            eps = sum(r["episodes"] for r in rows)
+            cells.append(f"{sum(r['success_rate'] * r['episodes'] for r in rows) / eps:.3f}")
+        count = sum(1 for b in first if b.split("/")[0] == fam)
+        lines.append(f"| {fam} | {count} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown_table(results: dict) -> str:
     """The results as a markdown table."""
     unit = results.get("error_unit", "rad")
@@ -288,8 +322,11 @@ def markdown_table(results: dict) -> str:
             f"{r['steps_median']:.0f} | {r['decision_time_ms_median']:.3g} | "
             f"{r['decision_time_ms_max_median']:.3g} | {r['episode_time_s_median']:.3g} |"
         )
-    table = "\n".join(lines) + "\n"
-    return table + per_body_table(results) if results.get("objects") else table
+    table = "\n".join(lines) + "\n" + per_family_table(results)
+    bodies = {b for r in results["contenders"].values() for b in r.get("per_body", {})}
+    if results.get("objects") or len(bodies) <= PER_BODY_ROWS:
+        table += per_body_table(results)
+    return table
 
 
 def plot_results(results: dict, records: dict[str, list[EpisodeRecord]], path: Path) -> None:
