@@ -13,11 +13,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from rollrl.errors import InvalidInputError, SingularConfigurationError
-from rollrl.geometry import Ellipsoid, Plane, Sphere
+from rollrl.geometry import Cylinder, Ellipsoid, Plane, Sphere
 from rollrl.geometry.so3 import log_so3, matrix_to_quat, random_rotations
 from rollrl.kinematics.cuidai import (
     ChartCurve,
-    Cylinder,
     coinciding_pose,
     darboux_invariants,
     darboux_invariants_from_forms,

@@ -15,8 +15,8 @@ from rollrl.dynamics import (
     TactileNoise,
     ThreeLinkArm,
 )
-from rollrl.dynamics.planar import rot90
 from rollrl.errors import InvalidInputError, SingularConfigurationError
+from rollrl.geometry.planar_curves import rot90
 
 ARM = ThreeLinkArm(base=(0.0, 0.6))
 EFF = DiskEffector(0.05, center=(0.01, -0.005))

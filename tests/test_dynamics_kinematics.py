@@ -17,8 +17,8 @@ from rollrl.dynamics import (
     roll,
     rolling_rate,
 )
-from rollrl.dynamics.planar import rot
 from rollrl.errors import ConvergenceError, InvalidInputError, SingularConfigurationError
+from rollrl.geometry.planar_curves import rot
 
 
 # -- curves -----------------------------------------------------------------------------------

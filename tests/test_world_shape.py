@@ -22,7 +22,7 @@ from rollrl.envs.objects import (
 from rollrl.envs.plate_roll import PlateRollEnv
 from rollrl.evaluation.suites import SUITES
 from rollrl.geometry import StarSurface
-from rollrl.geometry.analytic import direction_parameters
+from rollrl.geometry.charts import direction_parameters
 from rollrl.geometry.harmonics import real_sph_harm, sphere_quadrature
 from rollrl.geometry.radial import harmonic_radius, shape_operator
 from rollrl.geometry.so3 import quat_to_matrix

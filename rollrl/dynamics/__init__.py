@@ -1,11 +1,11 @@
 """Contact dynamics: tactile perception by gliding and rolling (seed 001), force feasibility.
 
-Layering: imports geometry- and kinematics-level code and the sequential least squares of
-:mod:`rollrl.reconstruction.least_squares`; never planning, envs or training (the planning
-layer imports :mod:`rollrl.dynamics.plates_forces` for its friction check).
+Layering: imports geometry- and kinematics-level code (the planar curves U live in
+:mod:`rollrl.geometry.planar_curves`; their names are re-exported here) and the sequential
+least squares of :mod:`rollrl.reconstruction.least_squares`; never planning, envs or training
+(the planning layer imports :mod:`rollrl.dynamics.plates_forces` for its friction check).
 
-- :mod:`~rollrl.dynamics.planar`: planar curves (line, circle, ellipse, sine bump,
-  polynomial) and convex effectors (disk, ellipse); gliding and rolling kinematics
+- :mod:`~rollrl.dynamics.planar`: convex effectors (disk, ellipse); gliding and rolling kinematics
   (seed 001 eqs. 5–12): :func:`roll`, :func:`glide`, :func:`rolling_rate`, :func:`gliding_rate`.
 - :mod:`~rollrl.dynamics.arm`: the three-link planar arm (eqs. 13–16).
 - :mod:`~rollrl.dynamics.constrained`: the arm in contact, with the holonomic and rolling
@@ -39,17 +39,10 @@ from rollrl.dynamics.estimation import (
     SurfaceDifferentials,
 )
 from rollrl.dynamics.planar import (
-    Circle,
     DiskEffector,
     Effector,
-    Ellipse,
     EllipseEffector,
-    GraphCurve,
-    Line,
-    PlanarCurve,
     PlanarMotion,
-    PolynomialCurve,
-    SineBump,
     glide,
     gliding_rate,
     roll,
@@ -62,6 +55,15 @@ from rollrl.dynamics.plates_forces import (
     friction_report,
     plate_contact_forces,
     plate_contacts,
+)
+from rollrl.geometry.planar_curves import (
+    Circle,
+    Ellipse,
+    GraphCurve,
+    Line,
+    PlanarCurve,
+    PolynomialCurve,
+    SineBump,
 )
 
 __all__ = [

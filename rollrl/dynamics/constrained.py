@@ -1,6 +1,7 @@
 """Constrained dynamics of the arm in gliding or rolling contact with a curve (seed 001 §4).
 
-Notation (seed 001 eqs. 16–23; :mod:`rollrl.dynamics.planar` and :mod:`rollrl.dynamics.arm`):
+Notation (seed 001 eqs. 16–23; :mod:`rollrl.geometry.planar_curves`, :mod:`rollrl.dynamics.planar`,
+:mod:`rollrl.dynamics.arm`):
 
 - The effector's contact boundary is a disk of radius ρ (= ρ_e) centred at Y_c in the effector
   frame (:class:`~rollrl.dynamics.planar.DiskEffector`); X_c = X_A + R(θ₃) Y_c its centre,
@@ -54,13 +55,14 @@ import numpy as np
 
 from rollrl._validation import as_array, positive
 from rollrl.dynamics.arm import ThreeLinkArm
-from rollrl.dynamics.planar import DiskEffector, PlanarCurve, rot, rot90
+from rollrl.dynamics.planar import DiskEffector
 from rollrl.errors import (
     ConvergenceError,
     InvalidInputError,
     RollrlError,
     SingularConfigurationError,
 )
+from rollrl.geometry.planar_curves import PlanarCurve, rot, rot90
 
 __all__ = [
     "MODES",

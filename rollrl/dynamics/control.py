@@ -42,8 +42,9 @@ import numpy as np
 from rollrl._validation import positive
 from rollrl.dynamics.arm import ThreeLinkArm
 from rollrl.dynamics.constrained import MODES, Measurement
-from rollrl.dynamics.planar import DiskEffector, rot, rot90
+from rollrl.dynamics.planar import DiskEffector
 from rollrl.errors import InvalidInputError
+from rollrl.geometry.planar_curves import rot, rot90, wrap_angle
 
 __all__ = ["ContactController", "ControlGains"]
 
@@ -74,10 +75,6 @@ class ControlGains:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise InvalidInputError(f"ControlGains.{name} must be a finite number ≥ 0, got {v}")
-
-
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 class ContactController:
@@ -168,8 +165,8 @@ class ContactController:
         else:
             phi_n = float(np.arctan2(-N[1], -N[0]))  # world angle of the effector's normal −N
             if self.contact_angle is None:
-                self.contact_angle = _wrap(phi_n - q[2])
-            e_th = _wrap(phi_n - self.contact_angle - q[2])
+                self.contact_angle = float(wrap_angle(phi_n - q[2]))
+            e_th = float(wrap_angle(phi_n - self.contact_angle - q[2]))
             self._int[2] += dt * e_th
             v_hat = vt / (1.0 + rho * kap)
             rows.append(_E3)

@@ -50,8 +50,9 @@ import numpy as np
 from rollrl._validation import as_array, positive
 from rollrl.dynamics.arm import ThreeLinkArm
 from rollrl.dynamics.constrained import Measurement
-from rollrl.dynamics.planar import DiskEffector, Ellipse, GraphCurve, PlanarCurve, rot, rot90
+from rollrl.dynamics.planar import DiskEffector
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
+from rollrl.geometry.planar_curves import Ellipse, GraphCurve, PlanarCurve, rot, rot90
 from rollrl.reconstruction.least_squares import RecursiveLeastSquares
 
 __all__ = [
@@ -237,7 +238,7 @@ class LinearCurveModel(ABC):
 
     @abstractmethod
     def curve(self, beta) -> PlanarCurve:
-        """The curve D(X; β) = 0 as a :class:`~rollrl.dynamics.planar.PlanarCurve`."""
+        """The curve D(X; β) = 0 as a :class:`~rollrl.geometry.planar_curves.PlanarCurve`."""
 
     def implicit(self, X, beta) -> np.ndarray:
         """D(X; β), [n]."""
@@ -373,7 +374,7 @@ class GraphModel(LinearCurveModel):
 
     @classmethod
     def sine(cls, wavenumber: float, free_side: str = "above", x_range=(-1.0, 1.0)) -> GraphModel:
-        """Y = β₀ + β₁ sin(kx) + β₂ cos(kx) (the :class:`~rollrl.dynamics.planar.SineBump`)."""
+        """Y = β₀ + β₁ sin(kx) + β₂ cos(kx) (a :class:`~rollrl.geometry.planar_curves.SineBump`)."""
         k = positive("wavenumber", wavenumber)
         basis = [
             (np.ones_like, np.zeros_like, np.zeros_like),

@@ -1,6 +1,6 @@
 """Surfaces, their differential geometry (Montana's M, K, T), support maps; rotations; polyhedra."""
 
-from rollrl.geometry.analytic import Ellipsoid, Plane, Sphere
+from rollrl.geometry.analytic import Cylinder, Ellipsoid, Plane, Sphere
 from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
@@ -10,6 +10,7 @@ from rollrl.geometry.surface import ContactGeometry, Surface, SurfaceJet
 __all__ = [
     "ContactGeometry",
     "ConvexityReport",
+    "Cylinder",
     "Ellipsoid",
     "HarmonicsJet",
     "Plane",

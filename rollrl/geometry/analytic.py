@@ -1,4 +1,4 @@
-"""Surfaces with closed-form charts: plane, sphere, ellipsoid.
+"""Surfaces with closed-form charts: plane, sphere, ellipsoid, cylinder.
 
 Charts (α = (u, v)):
 
@@ -7,6 +7,8 @@ Charts (α = (u, v)):
   azimuth and v the elevation (|v| < π/2 off the poles).  K = I/r, T = (tan v / r, 0).
 - :class:`Ellipsoid`: c = center + diag(a, b, c)·d(u, v), same angles (not an orthogonal
   chart unless a = b; the general M of :mod:`rollrl.geometry.surface` covers it).
+- :class:`Cylinder`: c = center + (a cos u, a sin u, v), u the angle and v the height (not
+  closed, not a direction chart); M = diag(a, 1), K = diag(1/a, 0), T = 0.
 """
 
 from __future__ import annotations
@@ -14,47 +16,20 @@ from __future__ import annotations
 import numpy as np
 
 from rollrl._validation import as_array, directions, positive
+from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.surface import Surface, SurfaceJet
 
-
-def direction_jet(uv: np.ndarray) -> SurfaceJet:
-    """Jet of the unit-direction chart d(u, v) = (cos v cos u, cos v sin u, sin v)."""
-    u, v = uv[..., 0], uv[..., 1]
-    cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
-    z = np.zeros_like(u)
-    d = np.stack([cv * cu, cv * su, sv], axis=-1)
-    d_u = np.stack([-cv * su, cv * cu, z], axis=-1)
-    d_v = np.stack([-sv * cu, -sv * su, cv], axis=-1)
-    d_uu = np.stack([-cv * cu, -cv * su, z], axis=-1)
-    d_uv = np.stack([sv * su, -sv * cu, z], axis=-1)
-    d_vv = np.stack([-cv * cu, -cv * su, -sv], axis=-1)
-    return SurfaceJet(d, d_u, d_v, d_uu, d_uv, d_vv)
-
-
-def radial_jet(rho_jet, uv: np.ndarray) -> SurfaceJet:
-    """Jet of a radial chart c = ρ(u, v)·d(u, v) by the product rule.
-
-    Args:
-        rho_jet: (ρ, ρ_u, ρ_v, ρ_uu, ρ_uv, ρ_vv), each [..., 1] (or broadcastable to [..., 3]).
-        uv: (azimuth, elevation), [..., 2].
-    """
-    r, r_u, r_v, r_uu, r_uv, r_vv = rho_jet
-    d = direction_jet(uv)
-    return SurfaceJet(
-        c=r * d.c,
-        c_u=r_u * d.c + r * d.c_u,
-        c_v=r_v * d.c + r * d.c_v,
-        c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
-        c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
-        c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
-    )
-
-
-def direction_parameters(n: np.ndarray) -> np.ndarray:
-    """Inverse of the direction chart: (azimuth, elevation) of n, [..., 3] -> [..., 2]."""
-    # atan2 rather than arcsin(n_z): arcsin loses half the digits near the poles (|n_z| → 1).
-    horizontal = np.hypot(n[..., 0], n[..., 1])
-    return np.stack([np.arctan2(n[..., 1], n[..., 0]), np.arctan2(n[..., 2], horizontal)], axis=-1)
+# direction_jet, direction_parameters and radial_jet live in rollrl.geometry.charts; they stay
+# importable from here for existing callers.
+__all__ = [
+    "Cylinder",
+    "Ellipsoid",
+    "Plane",
+    "Sphere",
+    "direction_jet",
+    "direction_parameters",
+    "radial_jet",
+]
 
 
 class Plane(Surface):
@@ -148,3 +123,34 @@ class Ellipsoid(Surface):
         n = directions("n", n)
         a2n = self.semi_axes**2 * n
         return self.center + a2n / np.sqrt(np.sum(n * a2n, axis=-1, keepdims=True))
+
+
+class Cylinder(Surface):
+    """Circular cylinder of radius a about the z axis through ``center`` (not closed).
+
+    Chart c(u, v) = center + (a cos u, a sin u, v): u the angle, v the height; outward normal
+    (cos u, sin u, 0).  Orthogonal chart: M = diag(a, 1), K = diag(1/a, 0), T = 0.  A helix
+    u = t, v = h t (reduced pitch h) has k_n = −a/(a² + h²), τ_g = h/(a² + h²), k_g = 0 with the
+    outward normal (Cui & Dai, seed 003 eq. 21).
+    """
+
+    is_convex = False
+    azimuth_elevation_chart = False  # (u, v) are angle and height, not a direction chart
+
+    def __init__(self, radius: float, center=(0.0, 0.0, 0.0)):
+        self.radius = positive("radius", radius)
+        self.center = as_array("center", center, (3,))
+        self.name = f"Cylinder(radius={self.radius:g})"
+
+    def jet(self, uv) -> SurfaceJet:
+        """Point and partial derivatives to second order at α = uv ([..., 2])."""
+        uv = np.asarray(uv, dtype=np.float64)
+        u, v = uv[..., 0], uv[..., 1]
+        a = self.radius
+        cu, su, z = np.cos(u), np.sin(u), np.zeros_like(u)
+        c = self.center + np.stack([a * cu, a * su, v], axis=-1)
+        c_u = np.stack([-a * su, a * cu, z], axis=-1)
+        c_v = np.stack([z, z, z + 1.0], axis=-1)
+        c_uu = np.stack([-a * cu, -a * su, z], axis=-1)
+        zero = np.zeros_like(c)
+        return SurfaceJet(c, c_u, c_v, c_uu, zero, zero.copy())

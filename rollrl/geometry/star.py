@@ -28,7 +28,7 @@ import numpy as np
 
 from rollrl._validation import as_array, positive
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
-from rollrl.geometry.analytic import radial_jet
+from rollrl.geometry.charts import radial_jet
 from rollrl.geometry.harmonics import (
     degree_from_count,
     harmonic_series,

@@ -28,18 +28,7 @@ import numpy as np
 
 from rollrl._validation import as_array, directions
 from rollrl.errors import ConvergenceError, NonConvexSurfaceError, SingularConfigurationError
-
-
-@dataclass(frozen=True)
-class SurfaceJet:
-    """A chart's point and partial derivatives up to order two, each [..., 3]."""
-
-    c: np.ndarray
-    c_u: np.ndarray
-    c_v: np.ndarray
-    c_uu: np.ndarray
-    c_uv: np.ndarray
-    c_vv: np.ndarray
+from rollrl.geometry.charts import SurfaceJet, direction_jet, direction_parameters
 
 
 @dataclass(frozen=True)
@@ -284,8 +273,6 @@ class Surface(ABC):
             NonConvexSurfaceError: the surface is not convex.
             ConvergenceError: some directions did not converge (the message says which).
         """
-        from rollrl.geometry.analytic import direction_jet, direction_parameters  # import cycle
-
         self.require_convex()
         n = directions("n", n)
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)

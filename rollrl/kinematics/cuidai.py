@@ -63,11 +63,11 @@ import numpy as np
 from rollrl._validation import as_array, positive
 from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry.analytic import Plane
+from rollrl.geometry.planar_curves import rot90
 from rollrl.geometry.surface import Surface, SurfaceJet, contact_geometry_from_jet
 
 __all__ = [
     "ChartCurve",
-    "Cylinder",
     "DarbouxInvariants",
     "InducedInvariants",
     "RollingContactCurves",
@@ -87,9 +87,6 @@ __all__ = [
 
 #: Speeds σ at or below this (m/s) are treated as zero: the Darboux frame is undefined there.
 MIN_SPEED = 1e-12
-
-_J = np.array([[0.0, -1.0], [1.0, 0.0]])
-
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
@@ -399,7 +396,7 @@ def darboux_invariants_from_forms(
     sigma = np.linalg.norm(w, axis=-1)
     _check_speed(sigma, f"darboux_invariants_from_forms on {surface.name}", min_speed)
     t = w / sigma[..., None]
-    Jt = _mv(_J, t)
+    Jt = rot90(t)
     Kt = _mv(K, t)
     e1 = x * t[..., :1] + y * t[..., 1:]
     e2 = s * (x * Jt[..., :1] + y * Jt[..., 1:])
@@ -683,37 +680,6 @@ def plates_contact_curves(
 
 
 # -- what the paper's examples need ---------------------------------------------------------
-class Cylinder(Surface):
-    """Circular cylinder of radius a about the z axis through ``center`` (not closed).
-
-    Chart c(u, v) = center + (a cos u, a sin u, v): u the angle, v the height; outward normal
-    (cos u, sin u, 0).  Orthogonal chart: M = diag(a, 1), K = diag(1/a, 0), T = 0.  A helix
-    u = t, v = h t (reduced pitch h) has k_n = −a/(a² + h²), τ_g = h/(a² + h²), k_g = 0 with the
-    outward normal (the paper's eq. 21).
-    """
-
-    is_convex = False
-    azimuth_elevation_chart = False  # (u, v) are angle and height, not a direction chart
-
-    def __init__(self, radius: float, center=(0.0, 0.0, 0.0)):
-        self.radius = positive("radius", radius)
-        self.center = as_array("center", center, (3,))
-        self.name = f"Cylinder(radius={self.radius:g})"
-
-    def jet(self, uv) -> SurfaceJet:
-        """Point and partial derivatives to second order at α = uv ([..., 2])."""
-        uv = np.asarray(uv, dtype=np.float64)
-        u, v = uv[..., 0], uv[..., 1]
-        a = self.radius
-        cu, su, z = np.cos(u), np.sin(u), np.zeros_like(u)
-        c = self.center + np.stack([a * cu, a * su, v], axis=-1)
-        c_u = np.stack([-a * su, a * cu, z], axis=-1)
-        c_v = np.stack([z, z, z + 1.0], axis=-1)
-        c_uu = np.stack([-a * cu, -a * su, z], axis=-1)
-        zero = np.zeros_like(c)
-        return SurfaceJet(c, c_u, c_v, c_uu, zero, zero.copy())
-
-
 def disk_rim(radius: float, phi, phi_dot, phi_ddot=0.0) -> DarbouxInvariants:
     """Darboux invariants of the rim of a disk (a curve body), e₃ pointing to the centre.
 

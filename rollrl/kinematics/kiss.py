@@ -45,6 +45,7 @@ import numpy as np
 
 from rollrl._validation import as_array, positive
 from rollrl.errors import InvalidInputError, SingularConfigurationError
+from rollrl.geometry.planar_curves import rot90
 from rollrl.geometry.so3 import quat_to_matrix
 from rollrl.kinematics.base import DriftlessSystem
 
@@ -711,11 +712,6 @@ class BallBetweenParallelPlanesRPY(_BallRPY):
 
 
 # -- planar hand–object structure ---------------------------------------------------------------
-def _perp(v: np.ndarray) -> np.ndarray:
-    """J v = (−v_y, v_x): rotation by +π/2 in the plane.  [..., 2] -> [..., 2]."""
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
 class DiskBetweenFingers(DriftlessSystem):
     """Kiss's Example 5 (§2.1.6): a disk of radius r held by two fingers with round fingertips.
 
@@ -832,7 +828,7 @@ class DiskBetweenFingers(DriftlessSystem):
         """g₁, g₂ (translations), g₃ (rotation), fingertips following: [B, 7] -> [B, 3, 7]."""
         x = _check_last(type(self).__name__, x, 7)
         batch = x.shape[:-1]
-        Jn = _perp(self.contact_normals(x))  # [B, 2, 2]
+        Jn = rot90(self.contact_normals(x))  # [B, 2, 2]
         g = np.zeros((*batch, 3, 7))
         eye = np.eye(2)
         g[..., 0:2, 0:2] = eye

@@ -30,16 +30,13 @@ import numpy as np
 from scipy.integrate import cumulative_simpson
 
 from rollrl.errors import InvalidInputError
+from rollrl.geometry.planar_curves import wrap_angle
 from rollrl.geometry.so3 import random_rotations
 from rollrl.kinematics.kiss import matrix_to_rpy
 from rollrl.kinematics.plates import PlateBall
 from rollrl.planning.endpoint import EndpointMap
 from rollrl.planning.goals import OrientationContactGoal
 from rollrl.planning.plan import Plan
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 class FlatnessPlanner:
@@ -122,11 +119,11 @@ class FlatnessPlanner:
         (phi0, th0, psi0), (phiT, thT, psiT) = a0, aT
         best = None
         for branch in (0.0, 2 * np.pi, -2 * np.pi):
-            ends = ((phi0, phi0 + _wrap(phiT - phi0) + branch), (th0, thT))
+            ends = ((phi0, phi0 + wrap_angle(phiT - phi0) + branch), (th0, thT))
 
             def residual(coef, ends=ends):
                 d, margin = self._integrals(ends, coef, T)
-                r = _wrap(psi0 + d[:, 0] - psiT)[:, None]
+                r = wrap_angle(psi0 + d[:, 0] - psiT)[:, None]
                 if contact:
                     target = (goal.contact_xy - x0[0, 9:11])[None]
                     r = np.column_stack([r, (d[:, 1:] - target) / goal.length_scale])

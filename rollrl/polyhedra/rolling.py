@@ -35,15 +35,11 @@ import numpy as np
 
 from rollrl._validation import as_array
 from rollrl.errors import InvalidInputError
+from rollrl.geometry.planar_curves import wrap_angle
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.so3 import exp_so3
 
 __all__ = ["Configuration", "RollingPolyhedron", "compose", "wrap_angle"]
-
-
-def wrap_angle(theta):
-    """θ wrapped to (−π, π].  Any shape."""
-    return np.pi - np.remainder(np.pi - np.asarray(theta, dtype=np.float64), 2.0 * np.pi)
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

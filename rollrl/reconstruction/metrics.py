@@ -44,7 +44,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rollrl.errors import InvalidInputError
-from rollrl.geometry.analytic import direction_parameters
+from rollrl.geometry.charts import direction_parameters
 from rollrl.geometry.mesh import TriangleMesh, icosphere, surface_mesh
 from rollrl.geometry.surface import Surface
 from rollrl.reconstruction.quadric import FittedEllipsoid

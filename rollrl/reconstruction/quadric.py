@@ -35,7 +35,7 @@ import scipy.linalg
 
 from rollrl._validation import directions
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
-from rollrl.geometry.analytic import direction_jet, direction_parameters
+from rollrl.geometry.charts import direction_jet, direction_parameters
 from rollrl.geometry.star import StarSurface
 from rollrl.geometry.surface import Surface, SurfaceJet
 from rollrl.reconstruction.least_squares import RecursiveLeastSquares
@@ -193,15 +193,6 @@ def _singular_message(cond: float) -> str:
         f"{cond:.3g} ≥ {_MAX_CONDITION:g}): they lie (nearly) on a plane, a band or a conic.  "
         "At least 9 points spread over the object are needed: explore more of it"
     )
-
-
-def _solve_scaled(MtM: np.ndarray, MtN: np.ndarray) -> tuple[np.ndarray, float]:
-    """β' = (MᵀM)⁻¹ MᵀN for the scaled problem (eigendecomposition; raises if ill-posed)."""
-    s, V = np.linalg.eigh(MtM)
-    cond = float(s[-1] / s[0]) if s[0] > 0 else np.inf
-    if not cond < _MAX_CONDITION:
-        raise InvalidInputError(_singular_message(cond))
-    return V @ ((V.T @ MtN) / s), cond
 
 
 def fit_quadric(points) -> QuadricFit:

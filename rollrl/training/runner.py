@@ -123,30 +123,6 @@ def make_training_env(cfg: ExperimentConfig, seed: int, n_envs: int | None = Non
     return venv
 
 
-def load_normalization(venv: VecEnv, path: Path) -> VecEnv:
-    """Wrap venv in a frozen VecNormalize with statistics from ``path`` (if it exists)."""
-    if not path.exists():
-        return venv
-    data = np.load(path, allow_pickle=False)
-    norm = VecNormalize(
-        venv,
-        norm_obs=True,
-        norm_reward=False,
-        clip_obs=float(data["clip_obs"]),
-        epsilon=float(data["epsilon"]),
-        training=False,
-    )
-    if norm.obs_rms.mean.shape != data["mean"].shape:
-        raise RunError(
-            f"{path}: normalization statistics have shape {data['mean'].shape}, the env's "
-            f"observation has {norm.obs_rms.mean.shape}: checkpoint and env do not match"
-        )
-    norm.obs_rms.mean = data["mean"]
-    norm.obs_rms.var = data["var"]
-    norm.obs_rms.count = float(data["count"])
-    return norm
-
-
 def algorithm(cfg: ExperimentConfig) -> type[PPO]:
     """PPO, or sb3-contrib's RecurrentPPO (an LSTM policy) when ``policy.recurrent``."""
     if not cfg.policy.recurrent:
