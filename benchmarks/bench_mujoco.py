@@ -29,21 +29,11 @@ import numpy as np  # noqa: E402
 
 from rollrl.envs.mujoco_gripper import MuJoCoGripper, MuJoCoGripperConfig  # noqa: E402
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface, SurfaceOfRevolution  # noqa: E402
-from rollrl.geometry.harmonics import harmonic_indices, n_coefficients  # noqa: E402
 from rollrl.geometry.so3 import geodesic_angle, matrix_to_quat  # noqa: E402
 from rollrl.kinematics.plates import Plates  # noqa: E402
 
 DT = 0.05
 TILTED = np.array([0.9, 0.2, 0.3, 0.1]) / np.linalg.norm([0.9, 0.2, 0.3, 0.1])
-
-
-def star_surface(degree=4, seed=0, amplitude=0.15, radius=0.03):
-    rng = np.random.default_rng(seed)
-    l, _ = harmonic_indices(degree)
-    f = np.zeros(n_coefficients(degree))
-    f[0] = radius * np.sqrt(4 * np.pi)
-    f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
-    return StarSurface(f)
 
 
 def arc_velocities(T=2.0, speed=0.02, turn=1.5):
@@ -78,7 +68,7 @@ def objects(with_star: bool):
         ("egg mesh (10,242 v)", SurfaceOfRevolution.egg(0.03, 0.2), TILTED),
     ]
     if with_star:
-        out.append(("star mesh (10,242 v)", star_surface(), TILTED))
+        out.append(("star mesh (10,242 v)", StarSurface.random(4, seed=0), TILTED))
     return out
 
 

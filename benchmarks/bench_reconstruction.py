@@ -64,17 +64,6 @@ def superellipsoid_rho(u, v, axes=SUPER_AXES, p=4.0):
     return np.sum(np.abs(d / axes) ** p, axis=-1) ** (-1.0 / p)
 
 
-def random_star(seed=4, degree=8, radius=0.04, amplitude=0.25):
-    rng = np.random.default_rng(seed)
-    l, _ = harmonic_indices(degree)
-    f = np.zeros(n_coefficients(degree))
-    f[0] = radius * np.sqrt(4 * np.pi)
-    f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
-    star = StarSurface(f, name="random star")
-    assert star.is_convex
-    return star
-
-
 def shapes():
     sup = StarSurface.from_function(superellipsoid_rho, 40, name="superellipsoid")
     rng = np.random.default_rng(0)
@@ -83,7 +72,9 @@ def shapes():
     print(f"superellipsoid truth: degree-40 projection, max radius error {100 * trunc:.2g} %")
     ell = Ellipsoid(AXES)
     ell.name = "ellipsoid"
-    return {"ellipsoid": ell, "superellipsoid": sup, "random star": random_star()}
+    star = StarSurface.random(8, seed=4, radius=0.04, amplitude=0.25, name="random star")
+    assert star.is_convex
+    return {"ellipsoid": ell, "superellipsoid": sup, "random star": star}
 
 
 def true_radius(surface, d):

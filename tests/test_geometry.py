@@ -57,16 +57,6 @@ def ellipsoid_radius(axes):
     return rho
 
 
-def random_star(degree=6, seed=0, amplitude=0.15, radius=0.05):
-    """A smooth, strictly convex star surface with decaying random harmonics."""
-    rng = np.random.default_rng(seed)
-    l, _ = harmonic_indices(degree)
-    f = np.zeros(n_coefficients(degree))
-    f[0] = radius * np.sqrt(4 * np.pi)
-    f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
-    return StarSurface(f)
-
-
 def custom_revolution():
     """Profile by callables, t not an elevation: r = a sin t, z = −c cos t + e sin² t."""
     a, c, e = 0.8, 0.5, 0.1
@@ -99,7 +89,7 @@ SURFACES = {
     "revolution_custom": custom_revolution,
     "revolution_samples": samples_revolution,
     "star_sphere": lambda: StarSurface.sphere(0.8, degree=3),
-    "star_random": lambda: random_star(radius=1.0),
+    "star_random": lambda: StarSurface.random(6, seed=0, radius=1.0),
 }
 
 
@@ -377,7 +367,7 @@ def test_from_samples_approximates_the_sampled_spheroid():
 
 
 def test_star_support_at_and_near_the_poles():
-    star = random_star(degree=8, seed=3)
+    star = StarSurface.random(8, seed=3, radius=0.05)
     n = np.concatenate([random_directions(200, 15), pole_directions()])
     uv = star.support_parameters(n)
     u = n / np.linalg.norm(n, axis=-1, keepdims=True)
@@ -407,7 +397,7 @@ def test_star_sphere_support_is_exact_at_the_poles():
 
 
 def test_warm_start_is_used():
-    star = random_star(seed=4)
+    star = StarSurface.random(6, seed=4, radius=0.05)
     n = random_directions(20, 16)
     uv = star.support_parameters(n)
     np.testing.assert_array_equal(star.support_parameters(n, uv, max_iter=0), uv)
@@ -432,7 +422,7 @@ def test_pure_y00_star_is_a_sphere():
 
 
 def test_from_function_recovers_band_limited_coefficients_exactly():
-    star = random_star(degree=5, seed=5)
+    star = StarSurface.random(5, seed=5, radius=0.05)
     fit = StarSurface.from_function(star.radius, 5)
     np.testing.assert_allclose(fit.coefficients, star.coefficients, atol=1e-15)
     fit7 = StarSurface.from_function(star.radius, 7, n_quad=8)
@@ -476,7 +466,7 @@ def test_convexity_check_detects_a_dent():
     assert star.convexity.min_curvature < 0
     with pytest.raises(NonConvexSurfaceError, match="not convex"):
         star.support_point(np.array([0.0, 0.0, 1.0]))
-    report = random_star().convexity_check(40)
+    report = StarSurface.random(6, seed=0, radius=0.05).convexity_check(40)
     assert report.is_convex and report.n_points == 40 * 80
 
 
@@ -588,7 +578,7 @@ def test_degree_one_harmonics_are_the_direction_components():
 
 
 def test_series_equals_design_matrix_times_coefficients():
-    f = random_star(degree=10, seed=6).coefficients
+    f = StarSurface.random(10, seed=6, radius=0.05).coefficients
     rng = np.random.default_rng(22)
     u, v = rng.uniform(-4, 4, (3, 17)), rng.uniform(-2, 2, (3, 17))
     J = real_sph_harm(10, u, v, derivatives=2)
@@ -608,6 +598,39 @@ def test_bad_chart_points_raise(name):
         surf.point(np.zeros((4, 3)))
     with pytest.raises(InvalidInputError, match="non-finite"):
         surf.support_point(np.array([np.inf, 0.0, 1.0]))
+
+
+def test_random_star_is_seeded_and_follows_its_documented_law():
+    """f_00 = radius·√(4π); f_lm = amplitude·f_00/(l + 1)³ times the seed's standard normals."""
+    star = StarSurface.random(6, seed=11, radius=0.04, amplitude=0.2)
+    again = StarSurface.random(6, seed=11, radius=0.04, amplitude=0.2)
+    np.testing.assert_array_equal(star.coefficients, again.coefficients)
+    assert not np.array_equal(
+        star.coefficients, StarSurface.random(6, seed=12, radius=0.04, amplitude=0.2).coefficients
+    )
+    f00 = 0.04 * np.sqrt(4 * np.pi)
+    assert star.coefficients[0] == f00
+    l, _ = harmonic_indices(6)
+    z = star.coefficients[1:] * (l[1:] + 1.0) ** 3 / (0.2 * f00)
+    np.testing.assert_allclose(z, np.random.default_rng(11).normal(size=z.size), rtol=1e-13)
+    # A Generator is drawn from in place; amplitude 0 is the sphere of the mean radius.
+    np.testing.assert_array_equal(
+        StarSurface.random(6, seed=np.random.default_rng(11), radius=0.04, amplitude=0.2)
+        .coefficients, star.coefficients,
+    )  # fmt: skip
+    sphere = StarSurface.random(3, seed=5, radius=0.025, amplitude=0.0)
+    assert sphere.min_radius == pytest.approx(0.025, rel=1e-14)
+    assert sphere.max_radius == pytest.approx(0.025, rel=1e-14)
+    assert star.is_convex and "seed=11" in star.name
+    for kwargs, match in [
+        ({"degree": -1}, "degree must be an integer"),
+        ({"degree": 2.5}, "degree must be an integer"),
+        ({"radius": 0.0}, "radius must be a positive"),
+        ({"amplitude": -0.1}, "amplitude must be a finite number ≥ 0, got -0.1"),
+        ({"amplitude": "big"}, "amplitude must be a number"),
+    ]:
+        with pytest.raises(InvalidInputError, match=match):
+            StarSurface.random(**kwargs)
 
 
 def test_bad_star_input_raises():

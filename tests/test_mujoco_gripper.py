@@ -24,7 +24,6 @@ from rollrl.envs.mujoco_gripper import (  # noqa: E402
 )
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError  # noqa: E402
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface, SurfaceOfRevolution  # noqa: E402
-from rollrl.geometry.harmonics import harmonic_indices, n_coefficients  # noqa: E402
 from rollrl.geometry.so3 import cross, geodesic_angle, matrix_to_quat  # noqa: E402
 from rollrl.kinematics.plates import Plates  # noqa: E402
 from rollrl.sensing.ft_sensor import ForceTorqueSensor, Wrench  # noqa: E402
@@ -33,16 +32,6 @@ R_BALL = 0.03
 ELLIPSOID_AXES = (0.035, 0.03, 0.022)
 TILTED = np.array([0.9, 0.2, 0.3, 0.1]) / np.linalg.norm([0.9, 0.2, 0.3, 0.1])
 DT = 0.05
-
-
-def star_surface(degree=4, seed=0, amplitude=0.15, radius=0.03):
-    """A smooth strictly convex star-shaped body (decaying random harmonics), ρ ∈ [29, 31] mm."""
-    rng = np.random.default_rng(seed)
-    l, _ = harmonic_indices(degree)
-    f = np.zeros(n_coefficients(degree))
-    f[0] = radius * np.sqrt(4 * np.pi)
-    f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
-    return StarSurface(f)
 
 
 def mesh_edge(mesh):
@@ -290,7 +279,7 @@ AGREEMENT = {
     "sphere": (lambda: Sphere(R_BALL), (1.0, 0.0, 0.0, 0.0), 1.2e-3),
     "ellipsoid": (lambda: Ellipsoid(ELLIPSOID_AXES), TILTED, 1.5e-3),
     "egg-mesh": (lambda: SurfaceOfRevolution.egg(0.03, 0.2), TILTED, 4e-3),
-    "star-mesh": (star_surface, TILTED, 6e-3),
+    "star-mesh": (StarSurface.random, TILTED, 6e-3),
 }
 
 

@@ -60,15 +60,6 @@ def ellipsoid_rho(d, axes=AXES):
     return 1.0 / np.sqrt(np.sum((d / axes) ** 2, axis=-1))
 
 
-def random_star(degree=6, seed=0, radius=0.05, amplitude=0.15):
-    rng = np.random.default_rng(seed)
-    l, _ = harmonic_indices(degree)
-    f = np.zeros(n_coefficients(degree))
-    f[0] = radius * np.sqrt(4 * np.pi)
-    f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
-    return StarSurface(f)
-
-
 def radial_rms(fit_radius, truth_rho, n_grid=48):
     """RMS over the sphere of directions of ρ̂ − ρ (Gauss quadrature), relative to mean ρ."""
     q = sphere_quadrature(n_grid)
@@ -97,7 +88,7 @@ def test_penalty_weights_leave_the_mean_radius_free():
 
 
 def test_band_limited_radius_is_recovered_to_rounding_with_lambda_zero():
-    star = random_star(degree=6, seed=1)
+    star = StarSurface.random(6, seed=1, radius=0.05)
     d = unit(np.random.default_rng(2), 300)
     u, v = angles(d)
     rho = star.radius(u, v)
@@ -404,7 +395,7 @@ def test_reconstruction_drives_the_plates_kinematics():
 
 
 def test_mesh_export_round_trips(tmp_path):
-    surf = random_star(degree=4, seed=3)
+    surf = StarSurface.random(4, seed=3, radius=0.05)
     obj = export_mesh(surf, tmp_path / "shape.obj", subdivisions=2)
     lines = (tmp_path / "shape.obj").read_text().splitlines()
     assert sum(ln.startswith("v ") for ln in lines) == obj.vertices.shape[0] == 162
@@ -428,7 +419,7 @@ def test_mesh_export_round_trips(tmp_path):
 
 def test_exported_mesh_loads_in_mujoco(tmp_path):
     mujoco = pytest.importorskip("mujoco")
-    surf = random_star(degree=4, seed=3)
+    surf = StarSurface.random(4, seed=3, radius=0.05)
     mesh = export_mesh(surf, tmp_path / "object.stl", subdivisions=3)
     xml = f"""<mujoco><asset><mesh name="obj" file="{tmp_path / "object.stl"}"/></asset>
       <worldbody><body><freejoint/><geom type="mesh" mesh="obj" density="1000"/></body></worldbody>

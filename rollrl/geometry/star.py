@@ -26,11 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rollrl._validation import as_array, positive
+from rollrl._validation import as_array, integer, positive
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
 from rollrl.geometry.charts import radial_jet
 from rollrl.geometry.harmonics import (
     degree_from_count,
+    harmonic_indices,
     harmonic_series,
     n_coefficients,
     real_sph_harm,
@@ -162,6 +163,56 @@ class StarSurface(Surface):
         f = np.zeros(n_coefficients(degree))
         f[0] = positive("radius", radius) * np.sqrt(4 * np.pi)
         return cls(f, degree, name=f"StarSurface.sphere(radius={radius:g}, degree={degree})")
+
+    @classmethod
+    def random(
+        cls,
+        degree: int = 4,
+        *,
+        seed: int | np.random.Generator = 0,
+        radius: float = 0.03,
+        amplitude: float = 0.15,
+        name: str | None = None,
+    ) -> StarSurface:
+        """A random smooth star-shaped body about a sphere of ``radius``, reproducible by seed.
+
+        f_00 = radius·√(4π), so the mean radius is ``radius``, and every other coefficient of
+        degree l ≥ 1 is drawn independently from N(0, σ_l²) with σ_l = amplitude·f_00/(l + 1)³:
+        the fast decay keeps the surface smooth, and for small amplitudes (0.15 at degree ≤ 8
+        in the tests) close to the sphere and strictly convex.  Convexity is not guaranteed:
+        read :attr:`is_convex` (the construction check) before using the support map.
+
+        Args:
+            degree: N ≥ 0, the largest harmonic degree.
+            seed: an integer seed of ``numpy.random.default_rng`` or a Generator (drawn from,
+                p − 1 standard normals in coefficient order).
+            radius: the mean radius (m), > 0.
+            amplitude: the relative size of the perturbation, ≥ 0 (0 gives the sphere).
+            name: used in error messages; defaults to one naming the arguments.
+
+        Example:
+            >>> star = StarSurface.random(4, seed=0)
+            >>> star.degree, bool(star.is_convex), round(star.min_radius, 3)
+            (4, True, 0.029)
+        """
+        degree = integer("degree", degree)
+        radius = positive("radius", radius)
+        try:
+            amplitude = float(amplitude)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"amplitude must be a number ≥ 0, got {amplitude!r}") from exc
+        if not (np.isfinite(amplitude) and amplitude >= 0.0):
+            raise InvalidInputError(f"amplitude must be a finite number ≥ 0, got {amplitude!r}")
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        l, _ = harmonic_indices(degree)
+        f = np.zeros(n_coefficients(degree))
+        f[0] = radius * np.sqrt(4 * np.pi)
+        f[1:] = rng.normal(size=f.size - 1) * amplitude * f[0] / (l[1:] + 1.0) ** 3
+        if name is None:
+            drawn = "" if isinstance(seed, np.random.Generator) else f", seed={seed!r}"
+            name = (f"StarSurface.random(degree={degree}{drawn}, radius={radius:g}, "
+                    f"amplitude={amplitude:g})")
+        return cls(f, degree, name=name)
 
     @classmethod
     def from_function(
