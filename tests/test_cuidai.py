@@ -11,6 +11,7 @@
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
 
 from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry import Cylinder, Ellipsoid, Plane, Sphere
@@ -685,6 +686,65 @@ def test_cui_dai_equals_the_plates_model_at_both_plates(surface, moving_lower, r
         assert np.abs(omega[:, 2]).max() > 0.05 * scale.max()
     else:
         np.testing.assert_allclose(omega[:, 2], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("degrees_from_pole", [3.0, 0.5])
+@pytest.mark.parametrize("contact", ["bottom", "top"])
+def test_plates_contact_curves_near_a_pole_of_the_chart(degrees_from_pole, contact):
+    """The support point a few degrees from a pole of the ellipsoid's azimuth–elevation chart.
+
+    There u̇ ∝ 1/cos v, so five-point differences of the chart parameters miss the no-slip
+    speed (2e-6 > rtol 1e-6 at 3°, the issue's case; 3e-4 relative in ω); differences of the
+    contact point in space carry the curve's own truncation, (σ dt / ρ)⁴ ≈ 1e-10 at
+    σ = 6 cm/s, dt = 2 ms, ρ ≥ 14 mm, whatever the chart.  1e-8 leaves a factor 100.
+    """
+    axes = np.array(PLATE_AXES)
+    model = Plates(Ellipsoid(axes))
+    az = np.array([0.4, 2.5, -1.2])
+    v = -np.pi / 2 + np.radians(degrees_from_pole)
+    d = np.column_stack([np.cos(v) * np.cos(az), np.cos(v) * np.sin(az), np.full(3, np.sin(v))])
+    outward = d / axes  # the normal at the ellipsoid's point A d, not normalized
+    down = np.array([[0.0, 0.0, -1.0]])
+    R = np.stack([Rotation.align_vectors(down, m[None])[0].as_matrix() for m in outward])
+    x = model.initial_state(matrix_to_quat(R))
+    u = np.array([[0.05, 0.0], [0.0, 0.05], [0.035, -0.035]])
+    omega = model.rates(x, u)["omega"]
+    curves = plates_contact_curves(model, x, u, contact=contact)
+    # The lower contact is the point near the south pole, the upper one its antipode.
+    sign = 1.0 if contact == "bottom" else -1.0
+    np.testing.assert_allclose(curves.moving.alpha[:, 1], sign * v, atol=1e-12)
+    fixed, moving = curves.invariants()
+    np.testing.assert_allclose(moving.sigma, fixed.sigma, rtol=1e-8)
+    _assert_rows_close(rolling_angular_velocity(fixed, moving), omega, 1e-8)
+    _assert_rows_close(curves.angular_velocity("forms"), omega, 1e-8)
+
+
+def test_chart_curve_from_point_derivatives_inverts_the_chain_rule():
+    """ṙ = c_α α̇, r̈ = c_α α̈ + c_αα[α̇, α̇] on a sphere and an ellipsoid, up to 0.01 rad from
+    a pole: α̇ comes back to rounding times the condition of M (∝ 1/cos v) times |α̇|, α̈ to
+    rounding times cond² times the size of what it is separated from (|α̈| + |α̇|², the
+    c_αα[α̇, α̇] terms); 1e-13 ≈ 500 ε."""
+    rng = np.random.default_rng(3)
+    for surface in (Sphere(0.03), Ellipsoid(PLATE_AXES)):
+        near_poles = [np.pi / 2 - 1e-2, np.radians(3.0) - np.pi / 2]
+        v = np.concatenate([rng.uniform(-1.4, 1.4, 20), near_poles])
+        alpha = np.column_stack([rng.uniform(-np.pi, np.pi, v.size), v])
+        alpha_dot = rng.normal(size=alpha.shape) * np.array([1.0 / np.cos(v), np.ones_like(v)]).T
+        alpha_ddot = rng.normal(size=alpha.shape)
+        jet = surface.jet(alpha)
+        ud, vd = alpha_dot[:, :1], alpha_dot[:, 1:]
+        r_dot = jet.c_u * ud + jet.c_v * vd
+        r_ddot = (jet.c_u * alpha_ddot[:, :1] + jet.c_v * alpha_ddot[:, 1:]
+                  + jet.c_uu * ud**2 + 2 * jet.c_uv * ud * vd + jet.c_vv * vd**2)  # fmt: skip
+        curve = ChartCurve.from_point_derivatives(surface, alpha, r_dot, r_ddot)
+        cond = 1.0 / np.cos(v)[:, None]
+        np.testing.assert_allclose(curve.alpha, alpha, rtol=0, atol=0)
+        scale_dot = np.abs(alpha_dot).max(axis=1, keepdims=True)
+        err_dot = np.abs(curve.alpha_dot - alpha_dot).max(axis=1, keepdims=True)
+        np.testing.assert_array_less(err_dot, 1e-13 * cond * scale_dot)
+        scale_ddot = np.abs(alpha_ddot).max(axis=1, keepdims=True) + scale_dot**2
+        err_ddot = np.abs(curve.alpha_ddot - alpha_ddot).max(axis=1, keepdims=True)
+        np.testing.assert_array_less(err_ddot, 1e-13 * cond**2 * scale_ddot)
 
 
 # -- validation -----------------------------------------------------------------------------------

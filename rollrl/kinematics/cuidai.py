@@ -117,6 +117,16 @@ def _check_speed(sigma: np.ndarray, what: str, min_speed: float) -> None:
         )
 
 
+def _five_point(a: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences (ȧ, ä) at the middle of five samples a [5, ...] spaced dt (O(dt⁴))."""
+    dt = positive("dt", dt)
+    if a.ndim < 2 or a.shape[0] != 5:
+        raise InvalidInputError(f"samples must be [5, ..., {a.shape[-1]}], got {a.shape}")
+    d1 = (a[0] - 8.0 * a[1] + 8.0 * a[3] - a[4]) / (12.0 * dt)
+    d2 = (-a[0] + 16.0 * a[1] - 30.0 * a[2] + 16.0 * a[3] - a[4]) / (12.0 * dt * dt)
+    return d1, d2
+
+
 # -- curves in a chart -------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ChartCurve:
@@ -165,14 +175,45 @@ class ChartCurve:
             The curve at the middle sample.
         """
         a = as_array("samples", samples, (2,))
-        dt = positive("dt", dt)
-        if a.ndim < 2 or a.shape[0] != 5:
-            raise InvalidInputError(f"samples must be [5, ..., 2], got {a.shape}")
         if unwrap:
             a = np.unwrap(a, axis=0)
-        d1 = (a[0] - 8.0 * a[1] + 8.0 * a[3] - a[4]) / (12.0 * dt)
-        d2 = (-a[0] + 16.0 * a[1] - 30.0 * a[2] + 16.0 * a[3] - a[4]) / (12.0 * dt * dt)
+        d1, d2 = _five_point(a, dt)
         return cls(a[2], d1, d2)
+
+    @classmethod
+    def from_point_derivatives(
+        cls, surface: Surface, alpha, r_dot, r_ddot
+    ) -> ChartCurve:
+        """The chart curve through α whose point r = c(α) moves with ṙ and r̈ (body frame).
+
+        ṙ = c_α α̇ and r̈ = c_α α̈ + c_uu u̇² + 2 c_uv u̇ v̇ + c_vv v̇², with c_α = [x, y] M
+        (Gauss frame and metric), so α̇ = M⁻¹[x, y]ᵀṙ and α̈ = M⁻¹[x, y]ᵀ(r̈ − c_αα[α̇, α̇]):
+        exact for ṙ, r̈ of a curve on the surface, and the tangential projection otherwise.
+        Differentiating r rather than α keeps the error that of the curve in space: near a
+        pole of an azimuth–elevation chart α(t) bends sharply (u̇ ∝ 1/cos v) where r(t) does
+        not, so differences of α lose accuracy there and differences of r do not; the
+        conversion costs only the condition of M (∝ 1/cos v).
+
+        Args:
+            surface: the surface whose chart α is in.
+            alpha: α, [..., 2] (off the chart's singular points).
+            r_dot: ṙ, [..., 3] (m/s).
+            r_ddot: r̈, [..., 3] (m/s²).
+        """
+        alpha = as_array("alpha", alpha, (2,))
+        r_dot, r_ddot = as_array("r_dot", r_dot, (3,)), as_array("r_ddot", r_ddot, (3,))
+        jet = surface.jet(alpha)
+        g = contact_geometry_from_jet(jet, name=surface.name)
+        tangent = g.frame[..., :, :2]  # [x, y]
+
+        def to_chart(w: np.ndarray) -> np.ndarray:
+            xy = np.einsum("...ji,...j->...i", tangent, w)
+            return np.linalg.solve(g.metric, xy[..., None])[..., 0]
+
+        alpha_dot = to_chart(r_dot)
+        ud, vd = alpha_dot[..., :1], alpha_dot[..., 1:]
+        second = jet.c_uu * ud * ud + 2.0 * jet.c_uv * ud * vd + jet.c_vv * vd * vd
+        return cls(alpha, alpha_dot, to_chart(r_ddot - second))
 
     def scaled(self, factor) -> ChartCurve:
         """The same curve run through λ = ``factor`` times faster at this instant.
@@ -622,9 +663,14 @@ def plates_contact_curves(
     plate, in the chart of :class:`~rollrl.geometry.analytic.Plane`: the lower plate is z = 0
     with normal +e_z and chart (x, y); the upper plate has normal −e_z and chart (y, x) (both
     normals point at the object).  The object's curve is the chart parameters of its support
-    point s(∓n), n = Rᵀe_z.  Derivatives by :meth:`ChartCurve.from_samples` on the state
-    integrated ±dt and ±2dt under the input held constant (backwards with −u: the system is
-    driftless), so u̇ = 0.
+    point s(∓n), n = Rᵀe_z.  Derivatives by five-point differences on the state integrated ±dt
+    and ±2dt under the input held constant (backwards with −u: the system is driftless), so
+    u̇ = 0: of the plate chart's parameters directly (the chart is linear), and of the
+    object's contact point in its body frame, which :meth:`ChartCurve.from_point_derivatives`
+    turns into chart rates.  Differences of the object's chart parameters would fail near a
+    pole of its chart (u̇ ∝ 1/cos v there: 3° from the pole of the ellipsoid with semi-axes
+    (35, 30, 22) mm at 5 cm/s they miss the no-slip speed by 2e-6 to 5e-6 and ω by 3e-4);
+    differences of the point in space do not (4e-11 and 2e-10 there, down to 0.1°).
 
     Args:
         model: a Plates model.
@@ -633,7 +679,8 @@ def plates_contact_curves(
         contact: "bottom" (lower plate) or "top" (upper plate).
         dt: the difference step (s).  At the default the stencil's O(dt⁴) truncation and
             the rounding of the integrated states (amplified by 1/dt²) give ω to ~1e-9
-            relative on a 3 cm ellipsoid at 5 cm/s; smaller steps are noisier, not better.
+            relative on a 3 cm ellipsoid at 5 cm/s, at and near the poles of its chart as
+            elsewhere; smaller steps are noisier, not better.
 
     Returns:
         The curves at x, batched over B.
@@ -668,14 +715,15 @@ def plates_contact_curves(
             uv = surface.support_parameters(n, uv_mid)
         if uv_mid is None:
             uv_mid = uv
-        moving_samples.append((k, uv))
+        moving_samples.append((k, surface.point(uv)))
     fixed = np.stack([a for _, a in sorted(fixed_samples, key=lambda p: p[0])])
     moving = np.stack([a for _, a in sorted(moving_samples, key=lambda p: p[0])])
+    r_dot, r_ddot = _five_point(moving, dt)
     return RollingContactCurves(
         fixed_surface=_BOTTOM_PLATE if contact == "bottom" else _TOP_PLATE,
         fixed=ChartCurve.from_samples(fixed, dt),
         moving_surface=surface,
-        moving=ChartCurve.from_samples(moving, dt, unwrap=True),
+        moving=ChartCurve.from_point_derivatives(surface, uv_mid, r_dot, r_ddot),
     )
 
 
