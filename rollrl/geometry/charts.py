@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SurfaceJet", "direction_jet", "direction_parameters", "radial_jet"]
+__all__ = ["SurfaceJet", "angle_between", "direction_jet", "direction_parameters", "radial_jet"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,18 @@ def radial_jet(rho_jet, uv: np.ndarray) -> SurfaceJet:
         c_uu=r_uu * d.c + 2 * r_u * d.c_u + r * d.c_uu,
         c_uv=r_uv * d.c + r_u * d.c_v + r_v * d.c_u + r * d.c_uv,
         c_vv=r_vv * d.c + 2 * r_v * d.c_v + r * d.c_vv,
+    )
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle between vectors a and b (rad, in [0, π]), [..., 3] × [..., 3] -> [...].
+
+    For unit vectors this is the geodesic distance on the sphere of directions.  By
+    atan2(|a × b|, a · b), accurate at 0 and π, where arccos of the cosine loses half the
+    digits; a and b need not be unit vectors (nor of one length), only nonzero.
+    """
+    return np.arctan2(
+        np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("...i,...i->...", a, b)
     )
 
 

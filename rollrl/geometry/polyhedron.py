@@ -31,6 +31,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from rollrl._validation import as_array, positive
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
+from rollrl.geometry.charts import angle_between
 
 __all__ = ["Polyhedron"]
 
@@ -49,11 +50,6 @@ class _UnionFind:
 
     def union(self, i: int, j: int) -> None:
         self.parent[self.find(i)] = self.find(j)
-
-
-def _angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle between vectors, [..., 3] x [..., 3] -> [...], by atan2 (accurate at 0 and π)."""
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -361,7 +357,7 @@ class Polyhedron:
         out = []
         for cyc in self.faces:
             p = self.vertices[cyc]
-            out.append(_angle_between(np.roll(p, 1, axis=0) - p, np.roll(p, -1, axis=0) - p))
+            out.append(angle_between(np.roll(p, 1, axis=0) - p, np.roll(p, -1, axis=0) - p))
         return tuple(out)
 
     @cached_property
@@ -380,7 +376,7 @@ class Polyhedron:
     def dihedral_angles(self) -> np.ndarray:
         """[E] interior dihedral angles φ_e (rad) of :attr:`edges`."""
         ef = self.edge_faces
-        return np.pi - _angle_between(self.normals[ef[:, 0]], self.normals[ef[:, 1]])
+        return np.pi - angle_between(self.normals[ef[:, 0]], self.normals[ef[:, 1]])
 
     @cached_property
     def _volume_and_centroid(self) -> tuple[float, np.ndarray]:

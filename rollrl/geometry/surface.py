@@ -28,7 +28,7 @@ import numpy as np
 
 from rollrl._validation import as_array, directions
 from rollrl.errors import ConvergenceError, NonConvexSurfaceError, SingularConfigurationError
-from rollrl.geometry.charts import SurfaceJet, direction_jet, direction_parameters
+from rollrl.geometry.charts import SurfaceJet, angle_between, direction_jet, direction_parameters
 
 
 @dataclass(frozen=True)
@@ -230,9 +230,7 @@ class Surface(ABC):
         The default reads n as azimuth/elevation, right for charts by direction (spheres,
         star-shaped bodies, most surfaces of revolution).  Override where that is wrong.
         """
-        u = np.arctan2(n[..., 1], n[..., 0])
-        v = np.arctan2(n[..., 2], np.hypot(n[..., 0], n[..., 1]))  # exact near the poles
-        return np.stack([u, v], axis=-1)
+        return direction_parameters(n)
 
     def support_parameters(
         self,
@@ -282,7 +280,7 @@ class Surface(ABC):
 
         def angle_err(g: ContactGeometry) -> np.ndarray:
             """The angle between n(α) and n*, monotone over [0, π] (a sound merit function)."""
-            return np.arctan2(np.linalg.norm(np.cross(g.normal, n), axis=-1), _dot(g.normal, n))
+            return angle_between(g.normal, n)
 
         g = contact_geometry_from_jet(self.jet(uv), name=self.name, strict=False)
         err = angle_err(g)

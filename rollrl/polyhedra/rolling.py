@@ -35,6 +35,7 @@ import numpy as np
 
 from rollrl._validation import as_array
 from rollrl.errors import InvalidInputError
+from rollrl.geometry.charts import angle_between
 from rollrl.geometry.planar_curves import wrap_angle
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.so3 import exp_so3
@@ -155,8 +156,7 @@ class RollingPolyhedron:
                     self.local[f][k], self.local[f][(k + 1) % k_f],
                     self.local[g][(kg + 1) % len(self.vertex_cycle[g])], self.local[g][kg],
                 )
-                tip = np.arctan2(np.linalg.norm(np.cross(P.normals[f], P.normals[g])),
-                                 P.normals[f] @ P.normals[g])
+                tip = float(angle_between(P.normals[f], P.normals[g]))
                 va, vb = P.vertices[a], P.vertices[b]
                 u = (vb - va) / np.linalg.norm(vb - va)
                 r = np.linalg.norm((c - va) - ((c - va) @ u) * u)

@@ -44,7 +44,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rollrl.errors import InvalidInputError
-from rollrl.geometry.charts import direction_parameters
+from rollrl.geometry.charts import angle_between, direction_parameters
 from rollrl.geometry.mesh import TriangleMesh, icosphere, surface_mesh
 from rollrl.geometry.surface import Surface
 from rollrl.reconstruction.quadric import FittedEllipsoid
@@ -288,8 +288,7 @@ def shape_errors(
     curv_max = float(np.abs(k_hat - k_true)[k_ok].max()) / float(
         np.sqrt(np.sum(omega[k_ok, None] * k_true[k_ok] ** 2) / (2 * np.sum(omega[k_ok])))
     )
-    cosang = np.clip(np.einsum("ij,ij->i", n_hat, truth_mesh.normals), -1.0, 1.0)
-    ang = np.arccos(cosang)
+    ang = angle_between(n_hat, truth_mesh.normals)
     ok = np.isfinite(ang)
     rms_ang = float(np.sqrt(np.sum(omega[ok] * ang[ok] ** 2) / np.sum(omega[ok])))
 
