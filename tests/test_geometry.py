@@ -37,6 +37,7 @@ from rollrl.geometry import (
     n_coefficients,
     real_sph_harm,
 )
+from rollrl.geometry.charts import angle_between
 from rollrl.geometry.harmonics import (
     degree_from_count,
     harmonic_indices,
@@ -688,3 +689,15 @@ def test_bad_revolution_input_raises():
 def test_non_convex_and_open_surfaces_refuse_the_support_map():
     with pytest.raises(NonConvexSurfaceError, match="not a closed strictly convex surface"):
         Plane().support_point(np.array([0.0, 0.0, 1.0]))
+
+
+def test_angle_between_is_accurate_at_zero_and_pi_and_ignores_lengths():
+    t = np.array([1e-12, 1e-6, 0.3, 2.0, np.pi - 1e-6, np.pi - 1e-12])
+    a = np.array([2.0, 0.0, 0.0])
+    b = 0.5 * np.column_stack([np.cos(t), np.sin(t), np.zeros_like(t)])
+    # sin t and cos t carry relative rounding ε, so the angle comes back to a few ε of t
+    # (of π − t near π, where t itself is only known to ε·π).
+    np.testing.assert_allclose(angle_between(a, b), t, rtol=4e-16, atol=0)
+    np.testing.assert_allclose(angle_between(b, a), t, rtol=4e-16, atol=0)
+    e = np.eye(3)
+    np.testing.assert_array_equal(angle_between(e, np.roll(e, 1, axis=0)), np.full(3, np.pi / 2))
