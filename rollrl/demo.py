@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from rollrl.geometry import Ellipsoid
+from rollrl.geometry.planar_curves import wrap_angle
 from rollrl.geometry.so3 import matrix_to_quat, random_rotations, rotation_angle_between
 from rollrl.kinematics.plates import PlateBall, Plates
 
@@ -29,7 +30,7 @@ def holonomy_table(radius: float = 0.03, n_steps: int = 2000) -> list[tuple[floa
         plate_vel = 2 * a * np.stack([-np.sin(t), np.cos(t)], axis=1)
         traj = sys.rollout(sys.initial_state(position_xy=(a, 0.0)), plate_vel, 2 * np.pi / n_steps)
         angle = float(rotation_angle_between(sys.rotation(traj[-1])[0], np.eye(3)))
-        exact = float(abs((2 * np.pi * np.sqrt(1 + rho**2) + np.pi) % (2 * np.pi) - np.pi))
+        exact = float(abs(wrap_angle(2 * np.pi * np.sqrt(1 + rho**2))))
         rows.append((rho, angle, exact))
     return rows
 
