@@ -44,6 +44,7 @@ from rollrl.geometry.harmonics import (
     harmonic_series,
     sphere_quadrature,
 )
+from rollrl.geometry.planar_curves import rot, rot90, wrap_angle
 
 AXES = np.array([1.0, 0.6, 0.4])
 
@@ -701,3 +702,23 @@ def test_angle_between_is_accurate_at_zero_and_pi_and_ignores_lengths():
     np.testing.assert_allclose(angle_between(b, a), t, rtol=4e-16, atol=0)
     e = np.eye(3)
     np.testing.assert_array_equal(angle_between(e, np.roll(e, 1, axis=0)), np.full(3, np.pi / 2))
+
+
+def test_planar_rotations_and_the_angle_wrap():
+    rng = np.random.default_rng(8)
+    v = rng.normal(size=(5, 2))
+    theta = rng.uniform(-10, 10, 5)
+    np.testing.assert_array_equal(rot90(v), np.column_stack([-v[:, 1], v[:, 0]]))
+    np.testing.assert_allclose(np.einsum("ij,nj->ni", rot(np.pi / 2), v), rot90(v), atol=1e-15)
+    R = rot(theta)
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(2), R.shape),
+                               atol=1e-15)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, rtol=1e-15)
+    np.testing.assert_allclose(R[:, :, 0], np.column_stack([np.cos(theta), np.sin(theta)]))
+    # (−π, π]: π stays π, −π becomes π; the wrapped angle differs from θ by whole turns.
+    w = wrap_angle(theta)
+    assert np.all((w > -np.pi) & (w <= np.pi))
+    turns = (theta - w) / (2 * np.pi)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+    np.testing.assert_array_equal(wrap_angle([np.pi, -np.pi, 0.0]), [np.pi, np.pi, 0.0])
+    np.testing.assert_allclose(wrap_angle(1.5 * np.pi), -0.5 * np.pi, rtol=1e-15)

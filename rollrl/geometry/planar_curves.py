@@ -42,6 +42,7 @@ __all__ = [
     "wrap_angle",
 ]
 
+
 def rot90(v: np.ndarray) -> np.ndarray:
     """J v, the vectors v [..., 2] turned by +90° (J = [[0, −1], [1, 0]]; seed 001 eq. 29)."""
     v = np.asarray(v, dtype=np.float64)
