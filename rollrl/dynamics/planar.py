@@ -358,6 +358,7 @@ def roll(curve: PlanarCurve, effector: Effector, speed, duration: float, t0: flo
         A :class:`PlanarMotion`; ``status = "curvature"`` (with the time and the reason) when the
         contact reaches a concave stretch with |ρ_u| ≤ ρ_e.
 
+    >>> from rollrl.geometry.planar_curves import Line
     >>> m = roll(Line(), DiskEffector(0.05), speed=-0.1, duration=1.0, n_samples=3)
     >>> m.theta_dot.round(12).tolist(), m.position[:, 1].round(12).tolist()
     ([-2.0, -2.0, -2.0], [0.05, 0.05, 0.05])
