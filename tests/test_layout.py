@@ -12,11 +12,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "rollrl"
 LAYER = {
     "rollrl": 0, "errors": 0, "_validation": 0,  # the root only registers envs by name
     "geometry": 1,
-    "kinematics": 2, "polyhedra": 2, "viz": 2,
+    "kinematics": 2, "polyhedra": 2,
     "sensing": 3, "reconstruction": 3,
     "dynamics": 4,
     "planning": 5,
-    "envs": 6,
+    "envs": 6, "viz": 6,  # recordings of env rollouts, used by evaluation
     "training": 7, "evaluation": 7,
     "demo": 8,
 }  # fmt: skip

@@ -32,6 +32,15 @@ __all__ = [
 ]
 
 
+def _scaled_direction_jet(center: np.ndarray, scale, uv) -> SurfaceJet:
+    """Jet of c = center + scale·d(u, v): scale r (sphere) or the semi-axes A [3] (ellipsoid)."""
+    d = direction_jet(np.asarray(uv, dtype=np.float64))
+    return SurfaceJet(
+        center + scale * d.c, scale * d.c_u, scale * d.c_v, scale * d.c_uu, scale * d.c_uv,
+        scale * d.c_vv,
+    )
+
+
 class Plane(Surface):
     """The plane through ``origin`` spanned by orthonormal ``e1``, ``e2``; normal e₁ × e₂.
 
@@ -72,11 +81,7 @@ class Sphere(Surface):
 
     def jet(self, uv):
         """Point and derivatives of the chart (closed form), [..., 2] -> [..., 3] each."""
-        d = direction_jet(np.asarray(uv, dtype=np.float64))
-        r = self.radius
-        return SurfaceJet(
-            self.center + r * d.c, r * d.c_u, r * d.c_v, r * d.c_uu, r * d.c_uv, r * d.c_vv
-        )
+        return _scaled_direction_jet(self.center, self.radius, uv)
 
     def support_parameters(self, n, uv0=None, **_):
         """Chart parameters of s(n) in closed form (``uv0`` is not needed)."""
@@ -107,11 +112,7 @@ class Ellipsoid(Surface):
 
     def jet(self, uv):
         """Point and derivatives of the chart (closed form), [..., 2] -> [..., 3] each."""
-        d = direction_jet(np.asarray(uv, dtype=np.float64))
-        A = self.semi_axes
-        return SurfaceJet(
-            self.center + A * d.c, A * d.c_u, A * d.c_v, A * d.c_uu, A * d.c_uv, A * d.c_vv
-        )
+        return _scaled_direction_jet(self.center, self.semi_axes, uv)
 
     def support_parameters(self, n, uv0=None, **_):
         """Chart parameters of s(n) in closed form (``uv0`` is not needed)."""

@@ -1,4 +1,4 @@
-"""Charts over the unit sphere of directions: the azimuth–elevation chart and radial charts.
+"""The sphere of directions: its azimuth–elevation chart, radial charts, angles between directions.
 
 Notation (docs/design.md §3.1):
 
