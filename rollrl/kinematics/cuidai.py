@@ -669,8 +669,9 @@ def plates_contact_curves(
     object's contact point in its body frame, which :meth:`ChartCurve.from_point_derivatives`
     turns into chart rates.  Differences of the object's chart parameters would fail near a
     pole of its chart (u̇ ∝ 1/cos v there: 3° from the pole of the ellipsoid with semi-axes
-    (35, 30, 22) mm at 5 cm/s they miss the no-slip speed by 2e-6 to 5e-6 and ω by 3e-4);
-    differences of the point in space do not (4e-11 and 2e-10 there, down to 0.1°).
+    (35, 30, 22) mm at 5 cm/s they miss the no-slip speed by up to 7e-6 and ω by 3e-4);
+    differences of the point in space do not (4e-11 and 2e-10 there, down to 0.1°;
+    ``benchmarks/diagnose_cuidai_pole.py``).
 
     Args:
         model: a Plates model.
