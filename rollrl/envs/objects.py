@@ -56,7 +56,7 @@ from rollrl.errors import (
     SingularConfigurationError,
 )
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface, compiled
-from rollrl.geometry.analytic import direction_jet, direction_parameters, radial_jet
+from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.harmonics import (
     harmonic_indices,
     n_coefficients,

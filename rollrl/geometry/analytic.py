@@ -16,20 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from rollrl._validation import as_array, directions, positive
-from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
+from rollrl.geometry.charts import direction_jet, direction_parameters
 from rollrl.geometry.surface import Surface, SurfaceJet
 
-# direction_jet, direction_parameters and radial_jet live in rollrl.geometry.charts; they stay
-# importable from here for existing callers.
-__all__ = [
-    "Cylinder",
-    "Ellipsoid",
-    "Plane",
-    "Sphere",
-    "direction_jet",
-    "direction_parameters",
-    "radial_jet",
-]
+__all__ = ["Cylinder", "Ellipsoid", "Plane", "Sphere"]
 
 
 def _scaled_direction_jet(center: np.ndarray, scale, uv) -> SurfaceJet:

@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rollrl.geometry.analytic import direction_parameters
+from rollrl.geometry.charts import direction_parameters
 from rollrl.geometry.harmonics import degree_from_count, real_sph_harm
 from rollrl.geometry.surface import SurfaceJet, contact_geometry_from_jet
 
