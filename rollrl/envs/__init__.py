@@ -15,15 +15,25 @@ written once (:mod:`rollrl.envs.core`) over the :class:`GripperPhysics` interfac
 continuation planner through the same loop as agents (:mod:`rollrl.envs.planner`).
 """
 
+import gymnasium
+
 from rollrl.envs.core import RESET_OPTIONS, RollingCore, SensingConfig
 from rollrl.envs.object_files import FileBody, load_bodies, load_objects
 from rollrl.envs.objects import FAMILIES, ObjectSet, RollingObject, ShapeBatch, object_set
 from rollrl.envs.physics import AnalyticPhysics, GripperPhysics, MuJoCoPhysics
 from rollrl.envs.planner import EnvPlannerPolicy, PlannerConfig, planner_policy
-from rollrl.envs.plate_ball import PlateBallEnv
-from rollrl.envs.plate_roll import PlateRollEnv, PlateRollMuJoCoEnv
+from rollrl.envs.plate_ball import PlateBallConfig, PlateBallEnv
+from rollrl.envs.plate_roll import (
+    ObjectSetConfig,
+    ObservationConfig,
+    PhysicsConfig,
+    PlateRollConfig,
+    PlateRollEnv,
+    PlateRollMuJoCoEnv,
+)
 from rollrl.envs.poly_roll import PolyRollEnv, TippingPolicy, poly_object_set
-from rollrl.envs.task import ObservationLayout, RewardWeights, TaskConfig
+from rollrl.envs.task import EnvConfig, ObservationLayout, RewardWeights, TaskConfig
+from rollrl.errors import InvalidInputError
 
 _VECTOR = ("InfoView", "RollingVecEnv", "RollingVectorEnv", "make_vec_env", "make_vector_env")
 
@@ -37,24 +47,44 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'rollrl.envs' has no attribute {name!r}")
 
 
-ENV_IDS = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0",
-           "rollrl/PolyRoll-v0")
-"""The registered env ids."""
+ENV_IDS = tuple(k for k in gymnasium.registry if k.startswith("rollrl/"))
+"""The registered env ids (registered in one place: ``rollrl._register_envs``)."""
+
+
+def env_class(env_id: str) -> type:
+    """The env class registered as ``env_id`` (its entry point, imported now).
+
+    Raises:
+        InvalidInputError: ``env_id`` is not registered (the message lists rollrl's ids).
+    """
+    try:
+        entry = gymnasium.spec(env_id).entry_point
+    except gymnasium.error.Error as exc:
+        raise InvalidInputError(f"env id {env_id!r} is not registered (rollrl envs: "
+                                f"{list(ENV_IDS)})") from exc
+    return gymnasium.envs.registration.load_env_creator(entry) if isinstance(entry, str) \
+        else entry
 
 __all__ = [
     "ENV_IDS",
     "FAMILIES",
     "RESET_OPTIONS",
     "AnalyticPhysics",
+    "EnvConfig",
     "EnvPlannerPolicy",
     "FileBody",
     "GripperPhysics",
     "InfoView",
     "MuJoCoPhysics",
     "ObjectSet",
+    "ObjectSetConfig",
+    "ObservationConfig",
     "ObservationLayout",
+    "PhysicsConfig",
     "PlannerConfig",
+    "PlateBallConfig",
     "PlateBallEnv",
+    "PlateRollConfig",
     "PlateRollEnv",
     "PlateRollMuJoCoEnv",
     "PolyRollEnv",
@@ -67,6 +97,7 @@ __all__ = [
     "ShapeBatch",
     "TaskConfig",
     "TippingPolicy",
+    "env_class",
     "load_bodies",
     "load_objects",
     "make_vec_env",

@@ -7,16 +7,19 @@ moves at v/2 under an upper-plate velocity v.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
+from typing import ClassVar
+
 from rollrl._validation import positive
 from rollrl.envs.base import RollingEnv
 from rollrl.envs.core import RollingCore
 from rollrl.envs.objects import RollingObject
 from rollrl.envs.physics import AnalyticPhysics
 from rollrl.envs.planner import PlannerConfig
-from rollrl.envs.task import RewardWeights, TaskConfig
+from rollrl.envs.task import EnvConfig, TaskConfig
 from rollrl.geometry import Sphere, StarSurface
 
-__all__ = ["PlateBallEnv"]
+__all__ = ["PlateBallConfig", "PlateBallEnv"]
 
 
 class PlateBallEnv(RollingEnv):
@@ -124,41 +127,65 @@ class PlateBallEnv(RollingEnv):
     - v0: first version (analytic plate–ball kinematics, world-frame orientation error).
     """
 
-    def __init__(self, render_mode: str | None = None, **kwargs):
-        super().__init__(self.build_core(1, **kwargs), render_mode)
+    Config: ClassVar[type[PlateBallConfig]]  # set below the class
 
-    @staticmethod
-    def build_core(
-        num_envs: int,
-        *,
-        radius: float = 0.03,
-        dt: float = 0.15,
-        max_speed: float = 0.1,
-        max_steps: int = 80,
-        success_threshold: float = 0.1,
-        goal_max_angle: float | None = None,
-        position_goal: bool = False,
-        position_threshold: float = 0.005,
-        goal_position_radius: float = 0.03,
-        length_scale: float | None = None,
-        reward: RewardWeights | dict | None = None,
-        clock_periods=(),
-        planner: PlannerConfig | dict | str | None = None,
-        residual: bool = False,
-    ) -> RollingCore:
-        """The batched core of ``num_envs`` plate–ball sub-envs (arguments: the class doc)."""
-        r = positive("radius", radius)
-        task = TaskConfig(
-            dt=dt, max_speed=max_speed, max_steps=max_steps, success_threshold=success_threshold,
-            goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
-            position_threshold=position_threshold, goal_position_radius=goal_position_radius,
-            length_scale=r if length_scale is None else length_scale,
-            reward=RewardWeights.from_value(reward), clock_periods=clock_periods,
-        )
+    def __init__(self, render_mode: str | None = None, config: PlateBallConfig | None = None,
+                 **kwargs):
+        super().__init__(self.build_core(1, config, **kwargs), render_mode)
+
+    @classmethod
+    def build_core(cls, num_envs: int, config: PlateBallConfig | None = None,
+                   **kwargs) -> RollingCore:
+        """The batched core of ``num_envs`` plate–ball sub-envs.
+
+        Args:
+            num_envs: number of sub-envs B.
+            config: the typed configuration; None: built from ``kwargs``.
+            **kwargs: flat arguments (the class doc's table) instead of ``config``.
+        """
+        c = cls.make_config(config, **kwargs)
+        r = c.radius
         coef = StarSurface.sphere(r).coefficients.copy()
         ball = RollingObject(f"sphere(r={r:g})", "sphere", Sphere(r), (r, r, r), coef, r, True)
         physics = AnalyticPhysics(num_envs, [ball])
         return RollingCore(
-            task, physics, objects_named=False, privileged=True, sensing=None, shape_degree=None,
-            planner=PlannerConfig.from_value(planner), residual=bool(residual),
+            c.task, physics, objects_named=False, privileged=True, sensing=None,
+            shape_degree=None, planner=c.planner, residual=c.residual,
         )
+
+
+@dataclass(frozen=True)
+class PlateBallConfig(EnvConfig):
+    """The typed configuration of ``rollrl/PlateBall-v0`` (flat arguments: the env's table).
+
+    ``length_scale`` None in the flat arguments means ℓ = the radius (the default radius is
+    ℓ's default, 0.03 m, so the defaults agree).
+    """
+
+    FLAT: ClassVar[dict[str, tuple[str, ...]]] = {
+        "task": tuple(f.name for f in fields(TaskConfig)),
+    }
+
+    radius: float = 0.03
+    """r, m."""
+    task: TaskConfig = field(default_factory=lambda: TaskConfig(max_steps=80))
+    """The task (time limit 80 steps, ℓ = the radius)."""
+    planner: PlannerConfig | None = None
+    """The in-env planner (None, a method name, a mapping of fields or a PlannerConfig)."""
+    residual: bool = False
+    """Execute clip(planner action + action)."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "radius", positive("radius", self.radius))
+        object.__setattr__(self, "planner", PlannerConfig.from_value(self.planner))
+        object.__setattr__(self, "residual", bool(self.residual))
+
+    @classmethod
+    def from_kwargs(cls, base: PlateBallConfig | None = None, **flat) -> PlateBallConfig:
+        """As :meth:`EnvConfig.from_kwargs`; ℓ follows the radius unless given."""
+        if flat.get("length_scale") is None and ("radius" in flat or "length_scale" in flat):
+            flat["length_scale"] = positive("radius", flat.get("radius", (base or cls()).radius))
+        return super().from_kwargs(base, **flat)
+
+
+PlateBallEnv.Config = PlateBallConfig

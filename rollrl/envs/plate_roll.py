@@ -8,7 +8,9 @@ c₂, integrates the pose R̂ and reconstructs ρ as spherical harmonics.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any, ClassVar
 
 from rollrl._validation import integer
 from rollrl.envs.base import RollingEnv
@@ -16,11 +18,12 @@ from rollrl.envs.core import RollingCore, SensingConfig
 from rollrl.envs.objects import object_set as _object_set
 from rollrl.envs.physics import AnalyticPhysics, MuJoCoPhysics
 from rollrl.envs.planner import PlannerConfig
-from rollrl.envs.task import RewardWeights, TaskConfig
+from rollrl.envs.task import EnvConfig, TaskConfig
 from rollrl.errors import InvalidInputError
 from rollrl.sensing.ft_sensor import noise_model
 
-__all__ = ["PlateRollEnv", "PlateRollMuJoCoEnv"]
+__all__ = ["ObjectSetConfig", "ObservationConfig", "PhysicsConfig", "PlateRollConfig",
+           "PlateRollEnv", "PlateRollMuJoCoEnv"]
 
 PHYSICS = ("analytic", "mujoco")
 """Physics backends of PlateRoll (:mod:`rollrl.envs.physics`)."""
@@ -197,100 +200,175 @@ class PlateRollEnv(RollingEnv):
       earlier one-CF4-step dynamics, up to 0.1 rad off the kinematics on aspect-4 bodies).
     """
 
-    def __init__(self, render_mode: str | None = None, **kwargs):
-        super().__init__(self.build_core(1, **kwargs), render_mode)
+    Config: ClassVar[type[PlateRollConfig]]  # set below PlateRollConfig
 
-    @staticmethod
-    def build_core(
-        num_envs: int,
-        *,
-        object_set: str = "mixed",
-        split: str | None = None,
-        objects_per_family: int | None = None,
-        objects: str | None = None,
-        privileged: bool = False,
-        dt: float = 0.15,
-        max_speed: float = 0.1,
-        max_steps: int = 100,
-        success_threshold: float = 0.1,
-        goal_max_angle: float | None = None,
-        position_goal: bool = False,
-        position_threshold: float = 0.005,
-        goal_position_radius: float = 0.03,
-        length_scale: float = 0.03,
-        reward: RewardWeights | dict | None = None,
-        clock_periods=(),
-        shape_degree: int = 4,
-        shape_lambda: float = 1e-7,
-        shape_every: int = 10,
-        sensor_noise="nano17",
-        sensor_rate: float = 200.0 / 3.0,
-        pose_correction: bool = False,
-        observe_pose_residual: bool = False,
-        grasp_force: float = 5.0,
-        substeps: int = 1,
-        step_tolerance: float | None = 1e-5,
-        singular_ratio: float = 0.05,
-        planner: PlannerConfig | dict | str | None = None,
-        residual: bool = False,
-        physics: str = "analytic",
-        mujoco_timestep: float = 1e-3,
-        world_shape: bool = False,
-        critic_state: bool = False,
-    ) -> RollingCore:
-        """The batched core of ``num_envs`` PlateRoll sub-envs (arguments: the class doc)."""
-        if physics not in PHYSICS:
-            raise InvalidInputError(f"physics must be one of {PHYSICS}, got {physics!r}")
-        task = TaskConfig(
-            dt=dt, max_speed=max_speed, max_steps=max_steps, success_threshold=success_threshold,
-            goal_max_angle=goal_max_angle, position_goal=bool(position_goal),
-            position_threshold=position_threshold, goal_position_radius=goal_position_radius,
-            length_scale=length_scale, reward=RewardWeights.from_value(reward),
-            clock_periods=clock_periods,
+    def __init__(self, render_mode: str | None = None, config: PlateRollConfig | None = None,
+                 **kwargs):
+        super().__init__(self.build_core(1, config, **kwargs), render_mode)
+
+    @classmethod
+    def build_core(cls, num_envs: int, config: PlateRollConfig | None = None,
+                   **kwargs) -> RollingCore:
+        """The batched core of ``num_envs`` PlateRoll sub-envs.
+
+        Args:
+            num_envs: number of sub-envs B.
+            config: the typed configuration; None: built from ``kwargs``.
+            **kwargs: flat arguments (the class doc's table) instead of ``config``.
+        """
+        c = cls.make_config(config, **kwargs)
+        objects = c.objects.bodies()
+        p = c.physics
+        if p.backend == "mujoco":
+            backend = MuJoCoPhysics(num_envs, objects, grasp_force=p.grasp_force,
+                                    timestep=p.mujoco_timestep, singular_ratio=p.singular_ratio)
+        else:
+            backend = AnalyticPhysics(num_envs, objects, grasp_force=p.grasp_force,
+                                      substeps=p.substeps, singular_ratio=p.singular_ratio,
+                                      step_tolerance=p.step_tolerance)
+        o = c.observation
+        return RollingCore(
+            c.task, backend, objects_named=True, privileged=o.privileged, sensing=c.sensing,
+            shape_degree=c.sensing.shape_degree, sensor_noise=noise_model(c.sensor_noise),
+            planner=c.planner, residual=c.residual, world_shape=o.world_shape,
+            critic_state=o.critic_state,
         )
-        if objects_per_family is not None and (
-            isinstance(objects_per_family, bool) or not isinstance(objects_per_family, int)
-            or not 1 <= objects_per_family <= 10000
-        ):
+
+
+@dataclass(frozen=True)
+class ObjectSetConfig:
+    """Which bodies a PlateRoll env draws (:mod:`rollrl.envs.objects`, object files)."""
+
+    object_set: str = "mixed"
+    """"ellipsoids", "superellipsoids", "star", "mixed", "sphere", ... (an object set's name)."""
+    split: str | None = None
+    """"train" (None) or "test"; with ``objects``, the file's bodies tagged with it (None: all)."""
+    objects_per_family: int | None = None
+    """Bodies per family (None: 32 train, 8 test; more extend them)."""
+    objects: str | Path | None = None
+    """An object file (YAML, :mod:`rollrl.envs.object_files`) instead of a set."""
+
+    def __post_init__(self):
+        n = self.objects_per_family
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int)
+                              or not 1 <= n <= 10000):
             raise InvalidInputError(f"objects_per_family must be None or an integer in "
-                                    f"[1, 10000], got {objects_per_family!r}")
-        substeps = integer("substeps", substeps, 1)  # checked with either physics
-        if physics == "mujoco":  # checked here, not when a sub-env first builds its model
+                                    f"[1, 10000], got {n!r}")
+        if self.objects is not None and not isinstance(self.objects, str | Path):
+            raise InvalidInputError(f"objects must be the path of an object file, got "
+                                    f"{self.objects!r}")
+
+    def bodies(self) -> tuple:
+        """The bodies (:class:`~rollrl.envs.objects.RollingObject`), loaded or generated now."""
+        if self.objects is None:
+            return _object_set(self.object_set, self.split or "train",
+                               self.objects_per_family).objects
+        from rollrl.envs.object_files import load_bodies
+
+        bodies = load_bodies(self.objects)
+        if self.split is not None:
+            bodies = [b for b in bodies if b.split == self.split]
+        if not bodies:
+            raise InvalidInputError(f"objects: no body of {str(self.objects)!r} has split "
+                                    f"{self.split!r}")
+        return tuple(b.object for b in bodies)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """The gripper physics of a PlateRoll env (:mod:`rollrl.envs.physics`)."""
+
+    backend: str = "analytic"
+    """"analytic" (the plates model) or "mujoco" (= ``PlateRollMuJoCo-v0``); flat: ``physics``."""
+    grasp_force: float = 5.0
+    """Grasp force, N."""
+    substeps: int = 1
+    """CF4 steps per control period (the fewest, with ``step_tolerance``); analytic only."""
+    step_tolerance: float | None = 1e-5
+    """Truth's orientation error allowed per step (rad; None: fixed ``substeps``); analytic
+    only."""
+    singular_ratio: float = 0.05
+    """The singularity rule's d_z/|d| threshold."""
+    mujoco_timestep: float = 1e-3
+    """MuJoCo's step (s), mujoco only: ≤ solref/2 (2 ms), dividing dt."""
+
+    def __post_init__(self):
+        if self.backend not in PHYSICS:
+            raise InvalidInputError(f"physics must be one of {PHYSICS}, got {self.backend!r}")
+        object.__setattr__(self, "substeps", integer("substeps", self.substeps, 1))
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What a PlateRoll env observes besides the task fields (the class doc's table)."""
+
+    privileged: bool = False
+    """Observe the ground truth instead of sensing."""
+    world_shape: bool = False
+    """Add the shape in the world frame (``shape_world``, ``contact_curvature``)."""
+    critic_state: bool = False
+    """Append the true state for an asymmetric critic (``critic_state``)."""
+
+    def __post_init__(self):
+        for name in ("privileged", "world_shape", "critic_state"):
+            object.__setattr__(self, name, bool(getattr(self, name)))
+
+
+_SENSING_ARGUMENTS = ("shape_degree", "shape_lambda", "shape_every", "sensor_rate",
+                      "pose_correction", "observe_pose_residual")
+
+
+@dataclass(frozen=True)
+class PlateRollConfig(EnvConfig):
+    """The typed configuration of ``rollrl/PlateRoll-v0`` (flat arguments: the env's table).
+
+    Example:
+        >>> c = PlateRollConfig.from_kwargs(split="test", dt=0.1)
+        >>> import dataclasses
+        >>> dataclasses.replace(c, task=dataclasses.replace(c.task, max_steps=50)).task
+        ... # doctest: +ELLIPSIS
+        TaskConfig(dt=0.1, max_speed=0.1, max_steps=50, ...)
+    """
+
+    FLAT: ClassVar[dict[str, tuple[str, ...]]] = {
+        "objects": tuple(f.name for f in fields(ObjectSetConfig)),
+        "observation": tuple(f.name for f in fields(ObservationConfig)),
+        "task": tuple(f.name for f in fields(TaskConfig)),
+        "sensing": _SENSING_ARGUMENTS,
+        "physics": ("grasp_force", "substeps", "step_tolerance", "singular_ratio", "physics",
+                    "mujoco_timestep"),
+    }
+    RENAME: ClassVar[dict[str, str]] = {"physics": "backend"}
+
+    objects: ObjectSetConfig = field(default_factory=ObjectSetConfig)
+    """The bodies."""
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    """Privileged or sensing observations, the optional world-frame and critic fields."""
+    task: TaskConfig = field(default_factory=lambda: TaskConfig(max_steps=100))
+    """The task (time limit 100 steps)."""
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    """Sensing, pose integration and the streaming reconstruction."""
+    sensor_noise: Any = "nano17"
+    """F/T noise: "nano17", "noise-free" (or None), a SensorNoise or a dict of its fields."""
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    """The gripper physics."""
+    planner: PlannerConfig | None = None
+    """The in-env planner (None, a method name, a mapping of fields or a PlannerConfig)."""
+    residual: bool = False
+    """Execute clip(planner action + action)."""
+
+    def __post_init__(self):
+        noise_model(self.sensor_noise)  # a bad noise fails here, naming it
+        object.__setattr__(self, "planner", PlannerConfig.from_value(self.planner))
+        object.__setattr__(self, "residual", bool(self.residual))
+        if self.physics.backend == "mujoco":  # checked here, not when a model is first built
             from rollrl.envs.mujoco_gripper import check_timestep, steps_per_period
 
-            steps_per_period(task.dt, check_timestep("mujoco_timestep", mujoco_timestep))
-        if objects is not None:  # the user's own bodies (rollrl.envs.object_files)
-            from rollrl.envs.object_files import load_bodies
+            steps_per_period(self.task.dt,
+                             check_timestep("mujoco_timestep", self.physics.mujoco_timestep))
 
-            if not isinstance(objects, str | Path):
-                raise InvalidInputError(f"objects must be the path of an object file, got "
-                                        f"{objects!r}")
-            bodies = load_bodies(objects)
-            if split is not None:
-                bodies = [b for b in bodies if b.split == split]
-            if not bodies:
-                raise InvalidInputError(f"objects: no body of {str(objects)!r} has split "
-                                        f"{split!r}")
-            objects = tuple(b.object for b in bodies)
-        else:
-            objects = _object_set(object_set, split or "train", objects_per_family).objects
-        if physics == "mujoco":
-            backend = MuJoCoPhysics(num_envs, objects, grasp_force=grasp_force,
-                                    timestep=mujoco_timestep, singular_ratio=singular_ratio)
-        else:
-            backend = AnalyticPhysics(num_envs, objects, grasp_force=grasp_force,
-                                      substeps=substeps, singular_ratio=singular_ratio,
-                                      step_tolerance=step_tolerance)
-        sensing = SensingConfig(shape_degree=shape_degree, shape_lambda=shape_lambda,
-                                shape_every=shape_every, sensor_rate=sensor_rate,
-                                pose_correction=bool(pose_correction),
-                                observe_pose_residual=bool(observe_pose_residual))
-        return RollingCore(
-            task, backend, objects_named=True, privileged=bool(privileged), sensing=sensing,
-            shape_degree=sensing.shape_degree, sensor_noise=noise_model(sensor_noise),
-            planner=PlannerConfig.from_value(planner), residual=bool(residual),
-            world_shape=bool(world_shape), critic_state=bool(critic_state),
-        )
+
+PlateRollEnv.Config = PlateRollConfig
 
 
 class PlateRollMuJoCoEnv(PlateRollEnv):
@@ -319,10 +397,19 @@ class PlateRollMuJoCoEnv(PlateRollEnv):
     - v0: first version.
     """
 
-    @staticmethod
-    def build_core(num_envs: int, **kwargs) -> RollingCore:
-        """The core of ``num_envs`` sub-envs on MuJoCo physics (arguments: `PlateRoll-v0`)."""
-        if kwargs.get("physics", "mujoco") != "mujoco":
-            raise InvalidInputError("PlateRollMuJoCo-v0 runs on MuJoCo: drop the physics argument")
-        kwargs["physics"] = "mujoco"
-        return PlateRollEnv.build_core(num_envs, **kwargs)
+    @classmethod
+    def make_config(cls, config: PlateRollConfig | None = None, **kwargs) -> PlateRollConfig:
+        """As :meth:`PlateRollEnv.make_config`, on MuJoCo physics.
+
+        ``physics`` must be absent or "mujoco" (a config: ``physics.backend == "mujoco"``).
+        """
+        if config is None:
+            if kwargs.get("physics", "mujoco") != "mujoco":
+                raise InvalidInputError("PlateRollMuJoCo-v0 runs on MuJoCo: drop the physics "
+                                        "argument")
+            return super().make_config(None, **{**kwargs, "physics": "mujoco"})
+        config = super().make_config(config)
+        if config.physics.backend != "mujoco":
+            raise InvalidInputError("PlateRollMuJoCo-v0 runs on MuJoCo: its config needs "
+                                    "physics.backend = 'mujoco'")
+        return config

@@ -28,8 +28,10 @@ time limit (``max_steps``) truncates.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -38,6 +40,7 @@ from rollrl.errors import InvalidInputError
 
 __all__ = [
     "START_POSITION_LIMIT",
+    "EnvConfig",
     "ObservationField",
     "ObservationLayout",
     "RewardWeights",
@@ -169,6 +172,78 @@ class TaskConfig:
         object.__setattr__(self, "clock_periods", tuple(int(p) for p in periods))
         if not isinstance(self.reward, RewardWeights):
             object.__setattr__(self, "reward", RewardWeights.from_value(self.reward))
+        object.__setattr__(self, "position_goal", bool(self.position_goal))
+
+
+class EnvConfig:
+    """Base of the envs' typed configurations (frozen dataclasses): the flat-argument view.
+
+    An env's configuration is a frozen dataclass whose fields are either *components* (config
+    dataclasses such as :class:`TaskConfig`, named in ``FLAT``) or plain options.  Its defaults
+    are the env's defaults, written once, in the dataclass.  The flat keyword arguments of
+    ``gymnasium.make``, ``make_vec_env`` and a YAML ``env.kwargs`` map onto it: a flat argument
+    is a field of a component (``FLAT[component]`` lists them; ``RENAME`` gives the few whose
+    flat name differs from the field's) or a plain option of the same name.
+
+    Example:
+        >>> from rollrl.envs.plate_roll import PlateRollConfig
+        >>> PlateRollConfig.from_kwargs(dt=0.1, shape_degree=2).task.dt
+        0.1
+    """
+
+    FLAT: ClassVar[dict[str, tuple[str, ...]]] = {}
+    """Component field → the flat argument names of its fields."""
+    RENAME: ClassVar[dict[str, str]] = {}
+    """Flat argument name → the component field's name, where they differ."""
+
+    @classmethod
+    def _components(cls) -> dict[str, str]:
+        """Flat argument → the component holding it (plain options are absent)."""
+        return {name: comp for comp, names in cls.FLAT.items() for name in names}
+
+    @classmethod
+    def argument_names(cls) -> tuple[str, ...]:
+        """Every flat argument, in the order of the fields."""
+        inside = cls._components()
+        out: list[str] = []
+        for f in fields(cls):  # type: ignore[arg-type]
+            if f.name in cls.FLAT:
+                out.extend(cls.FLAT[f.name])
+            elif f.name not in inside:
+                out.append(f.name)
+        return tuple(out)
+
+    @classmethod
+    def from_kwargs(cls, base: EnvConfig | None = None, **flat: Any):
+        """The config of the flat arguments ``flat``, over ``base`` (default: the defaults).
+
+        Raises:
+            InvalidInputError: an unknown argument (named, with the valid ones), or a bad value
+                (named by the component's own check).
+        """
+        names = cls.argument_names()
+        unknown = [k for k in flat if k not in names]
+        if unknown:
+            raise InvalidInputError(f"unknown argument {unknown[0]!r} of {cls.__name__} (its "
+                                    f"arguments: {', '.join(names)})")
+        config = cls() if base is None else base
+        inside = cls._components()
+        changes: dict[str, Any] = {k: v for k, v in flat.items() if k not in inside}
+        for comp in cls.FLAT:
+            given = {cls.RENAME.get(k, k): v for k, v in flat.items() if inside.get(k) == comp}
+            if given:
+                changes[comp] = dataclasses.replace(getattr(config, comp), **given)
+        return dataclasses.replace(config, **changes) if changes else config
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The flat arguments of this config (``from_kwargs(**c.to_kwargs()) == c``)."""
+        inside = self._components()
+        out: dict[str, Any] = {}
+        for name in self.argument_names():
+            comp = inside.get(name)
+            holder = self if comp is None else getattr(self, comp)
+            out[name] = getattr(holder, self.RENAME.get(name, name) if comp else name)
+        return out
 
 
 @dataclass(frozen=True)

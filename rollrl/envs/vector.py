@@ -40,14 +40,15 @@ __all__ = ["ENV_CLASSES", "RollingVecEnv", "RollingVectorEnv", "make_vec_env",
 
 
 def _env_classes() -> dict[str, type]:
-    from rollrl.envs.plate_ball import PlateBallEnv
-    from rollrl.envs.plate_roll import PlateRollEnv
+    """The env classes of :data:`ENV_CLASSES`, by id (their registered entry points)."""
+    return {env_id: gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
+            for env_id in ENV_CLASSES}
 
-    return {"rollrl/PlateBall-v0": PlateBallEnv, "rollrl/PlateRoll-v0": PlateRollEnv}
 
-
-ENV_CLASSES = ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0")
-"""The env ids with a batched vector form."""
+ENV_CLASSES = tuple(k for k, s in gym.registry.items()
+                    if k.startswith("rollrl/") and s.vector_entry_point is not None)
+"""The env ids with a batched vector form (registered with a vector entry point, one place:
+``rollrl._register_envs``)."""
 
 
 def _core(env_id: str, n_envs: int, env_kwargs: dict) -> RollingCore:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -19,9 +19,10 @@ import numpy as np
 from tqdm import tqdm
 
 import rollrl  # noqa: F401  (registers the envs)
+from rollrl.envs.plate_roll import PlateRollConfig
 from rollrl.evaluation.contenders import make_contender, spec
 from rollrl.evaluation.output import write_output_folder
-from rollrl.evaluation.suites import Suite
+from rollrl.evaluation.suites import Suite, env_config
 
 
 @dataclass
@@ -89,19 +90,23 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
 
 
 def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = False):
-    kwargs = {**env_kwargs, **suite.env_kwargs}
-    if render:
-        kwargs["render_mode"] = "rgb_array"
+    kwargs = dict(env_kwargs)
     if spec(contender).name != "agent":
         # The checkpoint's in-env planner (a residual agent's) belongs to the agent only: a
         # planner or baseline contender must drive the plates alone, not a residual on it.
         kwargs.pop("planner", None)
         kwargs.pop("residual", None)
-    if "PlateRoll" in suite.env_id:
-        kwargs["privileged"] = spec(contender).privileged or kwargs.get("privileged", False)
-        if spec(contender).name == "agent":
-            kwargs["privileged"] = env_kwargs.get("privileged", False)
-    return gym.make(suite.env_id, **kwargs)
+    config = env_config(suite, kwargs)
+    render_kwargs = {"render_mode": "rgb_array"} if render else {}
+    if config is None:  # an env without a typed config (PolyRoll): its flat arguments
+        return gym.make(suite.env_id, **kwargs, **suite.env_kwargs, **render_kwargs)
+    if isinstance(config, PlateRollConfig):
+        # The agent sees what it was trained on; a privileged contender sees the truth.
+        privileged = (env_kwargs.get("privileged", False) if spec(contender).name == "agent"
+                      else spec(contender).privileged or config.observation.privileged)
+        config = replace(config, observation=replace(config.observation,
+                                                     privileged=bool(privileged)))
+    return gym.make(suite.env_id, config=config, **render_kwargs)
 
 
 def run_contender(
@@ -130,8 +135,9 @@ def run_contender(
         import torch
 
         torch.manual_seed(seed)
-    if "PlateRoll" in suite.env_id:
-        n_objects = len(env.unwrapped.core.objects)
+    core = getattr(env.unwrapped, "core", None)
+    if core is not None and core.objects_named:  # a set of bodies (PlateRoll)
+        n_objects = len(core.objects)
     else:  # PolyRoll's parts; None for the sphere
         n_objects = len(env.unwrapped.objects) if hasattr(env.unwrapped, "objects") else None
     policy = make_contender(name, env, agent=agent, seed=seed)

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from rollrl._validation import integer
+from rollrl.envs.task import TaskConfig
 from rollrl.errors import InvalidInputError
 from rollrl.evaluation.contenders import spec
 from rollrl.evaluation.headtohead import run_contender, summarize, write_results
 from rollrl.evaluation.output import check_output_folder, check_rerun_path
-from rollrl.evaluation.suites import COMPATIBLE_ENVS, get_suite, object_suite
+from rollrl.evaluation.suites import COMPATIBLE_ENVS, env_config, get_suite, object_suite
 
 VIDEO_MARKER = ".rollrl-eval-videos"
 """The file that marks a folder of eval.py's videos (so a later --video may replace them)."""
@@ -194,13 +195,18 @@ def evaluate(
         raise
     if recorder is not None:
         recorder.close()
-    if video is not None:
-        write_videos(Path(video), videos, fps=1.0 / float(s.env_kwargs.get("dt", 0.15)))
-    import gymnasium as gym
+    config = env_config(s, env_kwargs)
+    if config is not None:
+        task = config.task
+    else:  # an env without a typed config (PolyRoll): its own task, built once to read it
+        import gymnasium as gym
 
-    probe = gym.make(s.env_id, **{**env_kwargs, **s.env_kwargs})
-    threshold = float(probe.unwrapped.task.success_threshold)
-    probe.close()
+        probe = gym.make(s.env_id, **{**env_kwargs, **s.env_kwargs})
+        task = probe.unwrapped.task
+        probe.close()
+    threshold = float(task.success_threshold)
+    if video is not None:
+        write_videos(Path(video), videos, fps=1.0 / float(getattr(task, "dt", TaskConfig.dt)))
     results = {
         "suite": s.name,
         "description": s.description,

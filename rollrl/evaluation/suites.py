@@ -12,10 +12,15 @@ task distance ``final_error`` in m (:class:`~rollrl.envs.poly_roll.PolyRollEnv`)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from rollrl.envs import env_class
+from rollrl.envs.plate_ball import PlateBallConfig
+from rollrl.envs.plate_roll import PlateRollConfig
+from rollrl.envs.task import EnvConfig
 from rollrl.errors import InvalidInputError
 from rollrl.geometry.so3 import matrix_to_quat, random_rotations
 
@@ -73,11 +78,33 @@ class PolyRollSuite(Suite):
                                           else {})
 
 
+def env_config(suite: Suite, env_kwargs: dict | None = None) -> EnvConfig | None:
+    """The typed config of the suite's env, or None for an env without one (PolyRoll).
+
+    The suite's arguments override ``env_kwargs`` (a checkpoint's own).
+
+    Raises:
+        InvalidInputError: an unknown argument or a bad value (named).
+    """
+    cls = env_class(suite.env_id)
+    if not hasattr(cls, "make_config"):
+        return None
+    return cls.make_config(**{**(env_kwargs or {}), **suite.env_kwargs})
+
+
+def _defaults(config: EnvConfig, *names: str) -> dict:
+    """The flat arguments ``names`` of ``config`` (the env's defaults, written once there)."""
+    flat = config.to_kwargs()
+    return {k: flat[k] for k in names}
+
+
 # What defines a plate task (a checkpoint's own values are overridden, so every agent and
-# planner is judged on the same episodes, time limit and tolerance).
-_PLATE_TASK = {"dt": 0.15, "max_speed": 0.1, "goal_max_angle": None, "position_goal": False}
-_PLATEROLL = {**_PLATE_TASK, "max_steps": 100, "success_threshold": 0.1,
-              "object_set": "mixed", "objects_per_family": None}
+# planner is judged on the same episodes, time limit and tolerance): the envs' defaults.
+_PLATE_TASK = ("dt", "max_speed", "goal_max_angle", "position_goal")
+_PLATEBALL = _defaults(PlateBallConfig(), *_PLATE_TASK, "radius", "max_steps",
+                       "success_threshold")
+_PLATEROLL = _defaults(PlateRollConfig(), *_PLATE_TASK, "max_steps", "success_threshold",
+                       "object_set", "objects_per_family")
 
 SUITES: dict[str, Suite] = {
     s.name: s
@@ -85,7 +112,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateball-test",
             "rollrl/PlateBall-v0",
-            {**_PLATE_TASK, "radius": 0.03, "max_steps": 80, "success_threshold": 0.1},
+            _PLATEBALL,
             200,
             1001,
             "sphere r = 30 mm, start and goal uniform on SO(3), success < 0.1 rad",
@@ -93,7 +120,7 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateball-tight-test",
             "rollrl/PlateBall-v0",
-            {**_PLATE_TASK, "radius": 0.03, "max_steps": 120, "success_threshold": 0.02},
+            {**_PLATEBALL, "max_steps": 120, "success_threshold": 0.02},
             200,
             1002,
             "sphere, uniform SO(3) goals, success < 0.02 rad, 120 steps",
@@ -178,7 +205,7 @@ def object_suite(base: Suite, path) -> Suite:
 
     from rollrl.envs.object_files import load_objects
 
-    if base.env_id not in ("rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0"):
+    if "objects" not in getattr(env_class(base.env_id), "argument_names", tuple)():
         raise InvalidInputError(
             f"--objects: suite {base.name!r} is for {base.env_id}; object files are for the "
             "PlateRoll suites (e.g. plateroll-test, plateroll-mujoco-test)"
@@ -187,10 +214,11 @@ def object_suite(base: Suite, path) -> Suite:
     kwargs = {k: v for k, v in base.env_kwargs.items()
               if k not in ("object_set", "objects_per_family", "split")}
     kwargs["objects"] = str(path)
-    return Suite(f"{base.name}-{Path(path).stem}", base.env_id, kwargs, base.episodes,
-                 base.seed, f"{base.description.split(',')[0]} tasks on the {len(bodies)} "
-                 f"bodies of {Path(path).name}", base.error_key, base.error_unit,
-                 base.recordable)
+    return dataclasses.replace(
+        base, name=f"{base.name}-{Path(path).stem}", env_kwargs=kwargs,
+        description=f"{base.description.split(',')[0]} tasks on the {len(bodies)} bodies of "
+                    f"{Path(path).name}",
+    )
 
 
 def get_suite(name: str) -> Suite:

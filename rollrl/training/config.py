@@ -415,11 +415,12 @@ def _check_env_kwargs(env: EnvConfig) -> None:
         raise _Invalid(f"env.id {env.id!r} is not registered (rollrl envs: {known})") from exc
     entry = spec.entry_point
     cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
-    # rollrl's envs take their arguments through ``build_core`` (shared by the vector env).
-    target = getattr(cls, "build_core", cls)
-    params = {k: v for k, v in inspect.signature(target).parameters.items() if k != "num_envs"}
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        return
+    if hasattr(cls, "argument_names"):  # rollrl's rolling envs: their typed config's arguments
+        params = dict.fromkeys(cls.argument_names())
+    else:
+        params = inspect.signature(cls).parameters
+        if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            return
     unknown = sorted(set(env.kwargs) - set(params))
     if unknown:
         raise _Invalid(

@@ -1,0 +1,162 @@
+"""The typed env configurations (rollrl.envs.task.EnvConfig) and their flat-argument view."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rollrl  # noqa: F401  (registers the envs)
+from rollrl.envs import (
+    ENV_IDS,
+    PlateBallConfig,
+    PlateBallEnv,
+    PlateRollConfig,
+    PlateRollEnv,
+    PlateRollMuJoCoEnv,
+    env_class,
+)
+from rollrl.envs.task import TaskConfig
+from rollrl.envs.vector import ENV_CLASSES, make_vec_env
+from rollrl.errors import InvalidInputError
+from rollrl.evaluation.suites import SUITES, env_config
+
+
+def _table_arguments(cls: type) -> set[str]:
+    """The backticked names in the first column of the class doc's ``## Arguments`` table."""
+    doc = cls.__doc__.split("## Arguments", 1)[1].split("##", 1)[0]
+    names: set[str] = set()
+    for line in doc.splitlines():
+        cells = line.strip().split("|")
+        if len(cells) > 2:
+            names.update(re.findall(r"`(\w+)`", cells[1]))
+    return names
+
+
+@pytest.mark.parametrize("cls", [PlateBallEnv, PlateRollEnv])
+def test_the_argument_tables_list_exactly_the_config_arguments(cls):
+    assert _table_arguments(cls) - {"render_mode"} == set(cls.argument_names())
+
+
+NONDEFAULT = {
+    PlateBallConfig: {"radius": 0.04, "dt": 0.1, "max_steps": 30, "position_goal": True,
+                      "clock_periods": [5], "reward": {"success": 2.0}, "planner": "continuation",
+                      "residual": True},
+    PlateRollConfig: {"object_set": "star", "split": "test", "objects_per_family": 3,
+                      "privileged": True, "world_shape": True, "critic_state": True, "dt": 0.1,
+                      "max_steps": 20, "shape_degree": 2, "shape_every": 3,
+                      "sensor_rate": 20.0, "pose_correction": True, "sensor_noise": None,
+                      "grasp_force": 4.0, "substeps": 2, "step_tolerance": None,
+                      "singular_ratio": 0.1, "physics": "mujoco", "mujoco_timestep": 0.002},
+}
+
+
+@pytest.mark.parametrize("cls", [PlateBallConfig, PlateRollConfig])
+def test_flat_arguments_land_in_their_component_and_round_trip(cls):
+    flat = NONDEFAULT[cls]
+    c = cls.from_kwargs(**flat)
+    got = c.to_kwargs()
+    assert set(got) == set(cls.argument_names())
+    for k, v in flat.items():
+        if k in ("reward", "planner", "clock_periods"):
+            continue  # normalized to their own types (checked below)
+        assert got[k] == v, k
+    assert c.task.clock_periods == (5,) if cls is PlateBallConfig else True
+    assert cls.from_kwargs(**got) == c
+    assert cls.from_kwargs() == cls()  # no arguments: the defaults
+    if cls is PlateRollConfig:
+        assert (c.physics.backend, c.physics.substeps, c.sensing.shape_degree,
+                c.objects.split, c.observation.critic_state) == ("mujoco", 2, 2, "test", True)
+        assert c.task.max_steps == 20 and c.task.dt == 0.1
+
+
+def test_plateball_length_scale_follows_the_radius_unless_given():
+    assert PlateBallConfig.from_kwargs(radius=0.05).task.length_scale == 0.05
+    assert PlateBallConfig.from_kwargs(radius=0.05, length_scale=None).task.length_scale == 0.05
+    assert PlateBallConfig.from_kwargs(radius=0.05, length_scale=0.02).task.length_scale == 0.02
+    assert PlateBallConfig().task.length_scale == PlateBallConfig().radius
+    env = gym.make("rollrl/PlateBall-v0", radius=0.05)
+    assert env.unwrapped.task.length_scale == 0.05
+
+
+@pytest.mark.parametrize("env_id, bad, match", [
+    ("rollrl/PlateBall-v0", {"radios": 0.03}, "unknown argument 'radios'"),
+    ("rollrl/PlateRoll-v0", {"shape_degre": 3}, "unknown argument 'shape_degre'"),
+    ("rollrl/PlateBall-v0", {"radius": -1.0}, "radius"),
+    ("rollrl/PlateRoll-v0", {"dt": 0.0}, "dt must be a positive"),
+    ("rollrl/PlateRoll-v0", {"physics": "bullet"}, "physics must be one of"),
+    ("rollrl/PlateRoll-v0", {"objects_per_family": 0}, "objects_per_family"),
+    ("rollrl/PlateRoll-v0", {"substeps": 0}, "substeps"),
+    ("rollrl/PlateRoll-v0", {"sensor_noise": "loud"}, "sensor_noise"),
+    ("rollrl/PlateRoll-v0", {"shape_degree": 11}, "shape_degree"),
+    ("rollrl/PlateRoll-v0", {"physics": "mujoco", "mujoco_timestep": 0.004},
+     "mujoco_timestep"),
+    ("rollrl/PlateRollMuJoCo-v0", {"physics": "analytic"}, "runs on MuJoCo"),
+])
+def test_bad_flat_arguments_are_named_everywhere(env_id, bad, match):
+    with pytest.raises(InvalidInputError, match=match):
+        gym.make(env_id, **bad)
+    if env_id in ENV_CLASSES:
+        with pytest.raises(InvalidInputError, match=match):
+            make_vec_env(env_id, 2, **bad)
+
+
+def test_a_config_is_exclusive_with_flat_arguments_and_of_the_right_type():
+    with pytest.raises(InvalidInputError, match="either config or flat"):
+        PlateRollEnv(config=PlateRollConfig(), dt=0.1)
+    with pytest.raises(InvalidInputError, match="must be a PlateRollConfig"):
+        PlateRollEnv(config=PlateBallConfig())
+    with pytest.raises(InvalidInputError, match=r"physics\.backend = 'mujoco'"):
+        PlateRollMuJoCoEnv(config=PlateRollConfig())
+
+
+def _rollout(env, steps=12):
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2))
+        out.append(np.append(obs, [r, term, trunc, info["orientation_error"]]))
+        if term or trunc:
+            break
+    return out
+
+
+def test_a_typed_config_gives_the_env_of_its_flat_arguments():
+    flat = {"object_set": "ellipsoids", "split": "test", "dt": 0.1, "max_steps": 8,
+            "shape_degree": 2, "world_shape": True, "sensor_rate": 20.0}
+    a = _rollout(gym.make("rollrl/PlateRoll-v0", **flat))
+    b = _rollout(gym.make("rollrl/PlateRoll-v0", config=PlateRollConfig.from_kwargs(**flat)))
+    assert len(a) == len(b) == 9  # truncated by the config's time limit
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_dataclasses_replace_overrides_a_setting():
+    base = PlateBallConfig()
+    short = dataclasses.replace(base, task=dataclasses.replace(base.task, max_steps=4))
+    env = PlateBallEnv(config=short)
+    assert env.task.max_steps == 4 and len(_rollout(env)) == 5
+    assert PlateBallEnv().task.max_steps == 80
+
+
+def test_env_ids_come_from_the_one_registry():
+    assert ENV_IDS == tuple(k for k in gym.registry if k.startswith("rollrl/"))
+    assert set(ENV_CLASSES) == {"rollrl/PlateBall-v0", "rollrl/PlateRoll-v0"}
+    assert env_class("rollrl/PlateRoll-v0") is PlateRollEnv
+    with pytest.raises(InvalidInputError, match="not registered"):
+        env_class("rollrl/Nope-v0")
+
+
+def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
+    ball, roll = SUITES["plateball-test"], SUITES["plateroll-test"]
+    assert env_config(ball) == PlateBallConfig()
+    assert env_config(roll) == PlateRollConfig.from_kwargs(split="test")
+    # A checkpoint's own task settings are overridden by the suite's; the rest are kept.
+    c = env_config(roll, {"dt": 0.3, "max_steps": 7, "shape_degree": 2})
+    assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
+        TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
+    assert env_config(SUITES["polyroll-test"]) is None
