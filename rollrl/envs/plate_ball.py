@@ -104,6 +104,9 @@ class PlateBallEnv(RollingEnv):
 
     ## Arguments
 
+    Flat keyword arguments, or ``config=`` a :class:`PlateBallConfig` (typed, frozen; each default
+    below is its field's default; override with ``dataclasses.replace``).
+
     | argument | default | meaning |
     |---|---|---|
     | `radius` | 0.03 | r, m |

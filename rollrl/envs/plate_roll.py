@@ -143,6 +143,9 @@ class PlateRollEnv(RollingEnv):
 
     ## Arguments
 
+    Flat keyword arguments, or ``config=`` a :class:`PlateRollConfig` (typed, frozen; each default
+    below is its field's default; override with ``dataclasses.replace``).
+
     | argument | default | meaning |
     |---|---|---|
     | `object_set` | "mixed" | "ellipsoids", "superellipsoids", "star", "mixed" or "sphere" |
@@ -323,11 +326,11 @@ class PlateRollConfig(EnvConfig):
     """The typed configuration of ``rollrl/PlateRoll-v0`` (flat arguments: the env's table).
 
     Example:
-        >>> c = PlateRollConfig.from_kwargs(split="test", dt=0.1)
         >>> import dataclasses
-        >>> dataclasses.replace(c, task=dataclasses.replace(c.task, max_steps=50)).task
-        ... # doctest: +ELLIPSIS
-        TaskConfig(dt=0.1, max_speed=0.1, max_steps=50, ...)
+        >>> c = PlateRollConfig.from_kwargs(split="test", dt=0.1)
+        >>> c = dataclasses.replace(c, task=dataclasses.replace(c.task, max_steps=50))
+        >>> c.task.dt, c.task.max_steps, c.objects.split, c.to_kwargs()["max_steps"]
+        (0.1, 50, 'test', 50)
     """
 
     FLAT: ClassVar[dict[str, tuple[str, ...]]] = {
