@@ -160,3 +160,13 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
         TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
     assert env_config(SUITES["polyroll-test"]) is None
+
+
+def test_the_vector_envs_take_a_typed_config():
+    c = PlateBallConfig.from_kwargs(max_steps=5, radius=0.04)
+    venv = make_vec_env("rollrl/PlateBall-v0", 2, seed=0, config=c)
+    flat = make_vec_env("rollrl/PlateBall-v0", 2, seed=0, max_steps=5, radius=0.04)
+    assert venv.core.task == flat.core.task == c.task
+    np.testing.assert_array_equal(venv.reset(), flat.reset())
+    venv.close()
+    flat.close()
