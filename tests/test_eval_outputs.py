@@ -187,6 +187,9 @@ def test_ctrl_c_ends_with_one_line_and_leaves_no_output(tmp_path):
          "plateball-test", "--episodes", "100000", "--out", str(out), "--rerun", str(rrd),
          "--no-progress"],
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # Ctrl-C as in a terminal, even when the tests run in a background job (started with
+        # SIGINT ignored, which a child inherits through exec).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     partial = tmp_path / "episodes.rrd.partial"  # the recording opens as the episodes start
     deadline = time.monotonic() + 120

@@ -43,6 +43,9 @@ def _in_child(point: str, argv: list[str], stderr: str) -> None:
     import rollrl.training.runner as runner
     import rollrl.training.state as state
 
+    # Ctrl-C as in a terminal, even when the test run itself was started in the background
+    # (a shell starts background jobs with SIGINT ignored, and children inherit that).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     fd = os.open(stderr, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
     os.dup2(fd, 2)
     sys.stderr = os.fdopen(2, "w", buffering=1)

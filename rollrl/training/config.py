@@ -413,6 +413,14 @@ def _check_env_kwargs(env: EnvConfig) -> None:
     except gym.error.Error as exc:
         known = sorted(k for k in gym.registry if k.startswith("rollrl/"))
         raise _Invalid(f"env.id {env.id!r} is not registered (rollrl envs: {known})") from exc
+    from rollrl.envs.vector import ENV_CLASSES
+
+    if env.id not in ENV_CLASSES:  # train.py steps a batched vector env
+        raise _Invalid(
+            f"env.id {env.id!r} has no batched vector env to train on; choose one of "
+            f"{sorted(ENV_CLASSES)} (evaluate a policy in it with eval.py, e.g. the suite "
+            "plateroll-mujoco-test)"
+        )
     entry = spec.entry_point
     cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
     if hasattr(cls, "argument_names"):  # rollrl's rolling envs: their typed config's arguments
