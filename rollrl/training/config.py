@@ -413,9 +413,10 @@ def _check_env_kwargs(env: EnvConfig) -> None:
     except gym.error.Error as exc:
         known = sorted(k for k in gym.registry if k.startswith("rollrl/"))
         raise _Invalid(f"env.id {env.id!r} is not registered (rollrl envs: {known})") from exc
-    from rollrl.envs.vector import ENV_CLASSES
+    from rollrl.envs.vector import ENV_CLASSES, _is_rolling_env
 
-    if env.id not in ENV_CLASSES:  # train.py steps a batched vector env
+    # train.py steps a rolling env as a batched vector env (others through SB3's vector env).
+    if _is_rolling_env(env.id) and env.id not in ENV_CLASSES:
         raise _Invalid(
             f"env.id {env.id!r} has no batched vector env to train on; choose one of "
             f"{sorted(ENV_CLASSES)} (evaluate a policy in it with eval.py, e.g. the suite "
