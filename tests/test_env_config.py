@@ -89,6 +89,10 @@ def test_plateball_length_scale_follows_the_radius_unless_given():
     ("rollrl/PlateRoll-v0", {"dt": 0.0}, "dt must be a positive"),
     ("rollrl/PlateRoll-v0", {"physics": "bullet"}, "physics must be one of"),
     ("rollrl/PlateRoll-v0", {"objects_per_family": 0}, "objects_per_family"),
+    ("rollrl/PlateRoll-v0", {"hard_weight": 0.0}, "hard_weight must be a finite number > 0, "
+                                                   "got 0.0"),
+    ("rollrl/PlateRoll-v0", {"hard_weight": float("nan")}, "hard_weight .* got nan"),
+    ("rollrl/PlateRoll-v0", {"hard_weight": "4"}, "hard_weight .* got '4'"),
     ("rollrl/PlateRoll-v0", {"substeps": 0}, "substeps"),
     ("rollrl/PlateRoll-v0", {"sensor_noise": "loud"}, "sensor_noise"),
     ("rollrl/PlateRoll-v0", {"shape_degree": 11}, "shape_degree"),
@@ -160,6 +164,37 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
         TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
     assert env_config(SUITES["polyroll-test"]) is None
+    # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
+    assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
+
+
+def test_hard_weight_draws_hard_bodies_that_much_more_often():
+    from rollrl.envs.objects import is_hard
+
+    B, rounds, w = 256, 8, 4.0
+    counts = {}
+    for weight in (1.0, w):
+        core = PlateRollEnv.build_core(B, object_set="wide", hard_weight=weight)
+        hard = np.array([is_hard(o) for o in core.objects])
+        n = np.zeros(len(hard))
+        for _ in range(rounds):
+            core.reset(np.arange(B))
+            n += np.bincount(core.physics.object_index, minlength=len(hard))
+        counts[weight] = n
+    assert 0 < hard.sum() < len(hard)
+    m = B * rounds
+    for weight, n in counts.items():
+        p = weight * hard.sum() / (weight * hard.sum() + (~hard).sum())
+        # Binomial: the hard fraction of m independent draws is within 5 standard errors.
+        assert abs(n[hard].sum() / m - p) < 5 * np.sqrt(p * (1 - p) / m), (weight, p)
+    # Every body is still drawn (no body's weight is lost), and the default path is the
+    # uniform one of the seeded streams: the same bodies as an env built without the argument.
+    assert (counts[w] > 0).sum() > 0.9 * len(hard)
+    core = PlateRollEnv.build_core(B, object_set="wide")
+    core.reset(np.arange(B))
+    again = PlateRollEnv.build_core(B, object_set="wide", hard_weight=1.0)
+    again.reset(np.arange(B))
+    assert np.array_equal(core.physics.object_index, again.physics.object_index)
 
 
 def test_the_vector_envs_take_a_typed_config():

@@ -378,6 +378,8 @@ class RollingCore:
         sensor_noise: :class:`~rollrl.sensing.SensorNoise` of the F/T sensor (sensing only).
         planner: the in-env planner settings, or None.
         residual: add the planner's action to the agent's (needs ``planner``).
+        object_weights: each body's chance to start an episode ([n] ≥ 0, normalized here);
+            None: all alike.
     """
 
     def __init__(
@@ -394,6 +396,7 @@ class RollingCore:
         residual: bool = False,
         world_shape: bool = False,
         critic_state: bool = False,
+        object_weights: np.ndarray | None = None,
     ):
         if residual and planner is None:
             raise InvalidInputError("residual=True needs a planner (planner='continuation')")
@@ -402,6 +405,16 @@ class RollingCore:
         self.num_envs = B = physics.num_envs
         self.objects: tuple[RollingObject, ...] = tuple(physics.objects)
         self.objects_named = objects_named
+        # Episodes draw body i with probability object_weights[i] (None: uniformly).
+        self._object_cdf = None
+        if object_weights is not None:
+            w = np.asarray(object_weights, dtype=np.float64)
+            if w.shape != (len(self.objects),) or not np.all(np.isfinite(w)) or np.any(w < 0) \
+                    or w.sum() <= 0:
+                raise InvalidInputError(
+                    f"object_weights must be {len(self.objects)} finite weights ≥ 0 with a "
+                    f"positive sum, got {object_weights!r}")
+            self._object_cdf = np.cumsum(w / w.sum())
         self.privileged = privileged
         self.residual = residual
         self.sensing = (
@@ -617,7 +630,11 @@ class RollingCore:
         q0 = _streams.haar_quaternions(z[:, 0:4])
         q_goal = _streams.haar_quaternions(z[:, 4:8])
         axis = z[:, 8:11] / np.linalg.norm(z[:, 8:11], axis=1, keepdims=True)
-        obj = np.minimum((w[:, 1] * len(self.objects)).astype(np.int64), len(self.objects) - 1)
+        if self._object_cdf is None:
+            obj = np.minimum((w[:, 1] * len(self.objects)).astype(np.int64), len(self.objects) - 1)
+        else:
+            obj = np.minimum(np.searchsorted(self._object_cdf, w[:, 1], side="right"),
+                             len(self.objects) - 1)
         xy0 = np.zeros((k, 2))
         radius = task.goal_position_radius * np.sqrt(w[:, 2])
         phase = 2 * np.pi * w[:, 3]

@@ -12,9 +12,12 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from rollrl._validation import integer
 from rollrl.envs.base import RollingEnv
 from rollrl.envs.core import RollingCore, SensingConfig
+from rollrl.envs.objects import is_hard
 from rollrl.envs.objects import object_set as _object_set
 from rollrl.envs.physics import AnalyticPhysics, MuJoCoPhysics
 from rollrl.envs.planner import PlannerConfig
@@ -152,6 +155,7 @@ class PlateRollEnv(RollingEnv):
     | `split` | None | "train" (None) or "test" (held out); with `objects`, a `split` tag ¹ |
     | `objects_per_family` | None | bodies per family (None: 32 train, 8 test; more extend them) |
     | `objects` | None | an object file (YAML; `rollrl.envs.object_files`) instead of a set ¹ |
+    | `hard_weight` | 1.0 | how much more often a hard body (aspect ≥ 2.5, size extremes) is drawn |
     | `privileged` | False | observe the ground truth instead of sensing |
     | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
@@ -221,6 +225,7 @@ class PlateRollEnv(RollingEnv):
         """
         c = cls.make_config(config, **kwargs)
         objects = c.objects.bodies()
+        weights = c.objects.weights(objects)
         p = c.physics
         if p.backend == "mujoco":
             backend = MuJoCoPhysics(num_envs, objects, grasp_force=p.grasp_force,
@@ -234,7 +239,7 @@ class PlateRollEnv(RollingEnv):
             c.task, backend, objects_named=True, privileged=o.privileged, sensing=c.sensing,
             shape_degree=c.sensing.shape_degree, sensor_noise=noise_model(c.sensor_noise),
             planner=c.planner, residual=c.residual, world_shape=o.world_shape,
-            critic_state=o.critic_state,
+            critic_state=o.critic_state, object_weights=weights,
         )
 
 
@@ -250,6 +255,9 @@ class ObjectSetConfig:
     """Bodies per family (None: 32 train, 8 test; more extend them)."""
     objects: str | Path | None = None
     """An object file (YAML, :mod:`rollrl.envs.object_files`) instead of a set."""
+    hard_weight: float = 1.0
+    """How much more often a hard body (:func:`~rollrl.envs.objects.is_hard`) starts an episode
+    than any other (1: every body equally often)."""
 
     def __post_init__(self):
         n = self.objects_per_family
@@ -260,6 +268,16 @@ class ObjectSetConfig:
         if self.objects is not None and not isinstance(self.objects, str | Path):
             raise InvalidInputError(f"objects must be the path of an object file, got "
                                     f"{self.objects!r}")
+        w = self.hard_weight
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 < w < np.inf:
+            raise InvalidInputError(f"hard_weight must be a finite number > 0, got {w!r}")
+
+    def weights(self, bodies) -> np.ndarray | None:
+        """Each body's chance to start an episode ([n], sums to 1), or None for all alike."""
+        if self.hard_weight == 1:
+            return None
+        w = np.array([self.hard_weight if is_hard(b) else 1.0 for b in bodies])
+        return w / w.sum()
 
     def bodies(self) -> tuple:
         """The bodies (:class:`~rollrl.envs.objects.RollingObject`), loaded or generated now."""

@@ -104,7 +104,7 @@ _PLATE_TASK = ("dt", "max_speed", "goal_max_angle", "position_goal")
 _PLATEBALL = _defaults(PlateBallConfig(), *_PLATE_TASK, "radius", "max_steps",
                        "success_threshold")
 _PLATEROLL = _defaults(PlateRollConfig(), *_PLATE_TASK, "max_steps", "success_threshold",
-                       "object_set", "objects_per_family")
+                       "object_set", "objects_per_family", "hard_weight")
 
 SUITES: dict[str, Suite] = {
     s.name: s
