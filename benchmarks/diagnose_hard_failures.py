@@ -1,0 +1,134 @@
+"""Where and how a PlateRoll agent fails on elongated bodies (issue 13's diagnosis).
+
+Reads an ``eval.py`` output folder (``episodes.csv``) of a PlateRoll suite and prints, for the
+agent and each contender in it:
+
+1. success by the body's aspect ratio ρ_max/ρ_min;
+2. on bodies of aspect ≥ ``--aspect`` (default 2.5), success by how upright the *goal* stands
+   the body: |a_long · e_z|, a_long the body's long axis (the principal axis of the largest
+   second moment ∫ρ(d)² d dᵀ dS of its radial function) carried to the world by the goal
+   rotation, e_z the plates' normal (1: the body stands on its ends between the plates);
+3. with ``--checkpoint RUN``, the agent's failed episodes on those bodies replayed (mean action,
+   the suite's seeded tasks: the same episodes as eval's), and the final error rotation
+   E = R_goal Rᵀ split into its component along the contact axis d = c₁ − c₂ (the direction in
+   which no plate velocity turns the body at first order: ω = d × (v + ġe_z)/|d|²,
+   docs/design.md §3.10) and the rest, with |d| against the body's longest diameter 2ρ_max.
+
+    .venv/bin/python benchmarks/diagnose_hard_failures.py \\
+        checkpoints/ablations/plateroll-wide-seed0/eval-plateroll-test-hard \\
+        --checkpoint checkpoints/ablations/plateroll-wide-seed0 --replay 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import rollrl  # noqa: F401  (registers the envs)
+from rollrl.envs.objects import aspect_ratio
+from rollrl.evaluation.suites import env_config, get_suite
+from rollrl.geometry.harmonics import degree_from_count, real_sph_harm, sphere_quadrature
+from rollrl.geometry.so3 import matrix_to_quat, quat_to_matrix, quat_to_rotvec
+
+_Q = sphere_quadrature(16)
+
+
+def long_axis(obj) -> np.ndarray:
+    """Body-frame unit long axis: the top eigenvector of ∫ρ(d)² d dᵀ dS (quadrature)."""
+    f = obj.coefficients
+    rho = real_sph_harm(degree_from_count(f.shape[0]), _Q.u, _Q.v).value @ f
+    d = np.stack([np.cos(_Q.v) * np.cos(_Q.u), np.cos(_Q.v) * np.sin(_Q.u), np.sin(_Q.v)], -1)
+    M = np.einsum("g,gi,gj->ij", _Q.weight * rho**2, d, d)
+    return np.linalg.eigh(M)[1][:, -1]
+
+
+def _bins(values, success, edges, label):
+    out = []
+    for lo, hi in itertools.pairwise(edges):
+        m = (values >= lo) & (values < hi)
+        if m.any():
+            out.append(f"{label} [{lo:g}, {hi:g}): {success[m].mean():.2f} (n={m.sum()})")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("eval_dir", type=Path, help="an eval.py output folder (episodes.csv)")
+    ap.add_argument("--suite", default=None, help="its suite (default: from results.json)")
+    ap.add_argument("--aspect", type=float, default=2.5, help="elongated: aspect ≥ this")
+    ap.add_argument("--checkpoint", type=Path, default=None,
+                    help="the agent's run folder: replay its failed elongated episodes")
+    ap.add_argument("--replay", type=int, default=10, help="failed episodes to replay")
+    args = ap.parse_args()
+
+    rows = list(csv.DictReader(open(args.eval_dir / "episodes.csv")))
+    suite_name = args.suite
+    if suite_name is None:
+        suite_name = json.loads((args.eval_dir / "results.json").read_text())["suite"]
+    suite = get_suite(suite_name)
+    kwargs = {}
+    if args.checkpoint is not None:
+        cfg = yaml.safe_load((args.checkpoint / "config.yaml").read_text())
+        kwargs = {k: v for k, v in cfg["env"]["kwargs"].items() if k != "split"}
+    env = gym.make(suite.env_id, config=env_config(suite, kwargs))
+    core = env.unwrapped.core
+    bodies = {o.name: (i, o) for i, o in enumerate(core.objects)}
+    axis = {name: long_axis(o) for name, (_, o) in bodies.items()}
+    aspect = {name: aspect_ratio(o) for name, (_, o) in bodies.items()}
+    print(f"{args.eval_dir} (suite {suite_name}, {len(bodies)} bodies)")
+    for contender in dict.fromkeys(r["contender"] for r in rows):
+        rr = [r for r in rows if r["contender"] == contender]
+        s = np.array([int(r["success"]) for r in rr])
+        asp = np.array([aspect[r["object"]] for r in rr])
+        up = np.array([abs((quat_to_matrix(np.array(r["goal_orientation"].split(), float))
+                            @ axis[r["object"]])[2]) for r in rr])
+        print(f"\n{contender}: {s.mean():.3f} ± {np.sqrt(s.mean() * (1 - s.mean()) / len(s)):.3f}"
+              f" (n={len(s)})")
+        print("  " + " | ".join(_bins(asp, s, [1, 1.5, 2, 2.5, 3, 4.5], "aspect")))
+        m = asp >= args.aspect
+        if m.any():
+            print(f"  aspect ≥ {args.aspect:g}, by the goal's |a_long·e_z|: " + " | ".join(
+                _bins(up[m], s[m], [0, 0.5, 0.8, 0.95, 1.0001], "")))
+        if contender != "agent" or args.checkpoint is None:
+            continue
+        from rollrl.training.checkpoint import load_agent
+
+        agent = load_agent(args.checkpoint)
+        failed = [int(r["episode"]) for r, ok, el in zip(rr, s, m, strict=True) if el and not ok]
+        print(f"  replaying {min(args.replay, len(failed))} of {len(failed)} failed elongated "
+              "episodes: final error θ, its part along the contact axis d, the rest, "
+              "|d|/(2ρ_max)")
+        along, rest = [], []
+        for i in failed[: args.replay]:
+            seed, options = suite.episode(i, len(core.objects))
+            obs, _ = env.reset(seed=seed, options=options)
+            done = False
+            while not done:
+                action, _ = agent.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+            R = core.physics.rotation()[0]
+            rv = quat_to_rotvec(matrix_to_quat(core.R_goal[0] @ R.T))
+            top, bottom = core.physics.contacts()
+            d = (top - bottom)[0]
+            a = float(rv @ d / np.linalg.norm(d))
+            along.append(abs(a))
+            rest.append(float(np.linalg.norm(rv - a * d / np.linalg.norm(d))))
+            body = core.objects[core.physics.object_index[0]]
+            print(f"    episode {i:3d} {body.name:26s} θ {np.linalg.norm(rv):.3f}  along d "
+                  f"{abs(a):.3f}  rest {rest[-1]:.3f}  |d|/(2ρ_max) "
+                  f"{np.linalg.norm(d) / (2 * body.max_radius):.2f}")
+        if along:
+            print(f"  median |along d| {np.median(along):.3f} rad, median rest "
+                  f"{np.median(rest):.3f} rad")
+
+
+if __name__ == "__main__":
+    main()
