@@ -12,7 +12,9 @@ agent and each contender in it:
    the suite's seeded tasks: the same episodes as eval's), and the final error rotation
    E = R_goal Rᵀ split into its component along the contact axis d = c₁ − c₂ (the direction in
    which no plate velocity turns the body at first order: ω = d × (v + ġe_z)/|d|²,
-   docs/design.md §3.10) and the rest, with |d| against the body's longest diameter 2ρ_max.
+   docs/design.md §3.10) and the rest, with |d| against the body's longest diameter 2ρ_max;
+   the nearest approach to the goal, the agent's action size over the episode's second half,
+   and the worst |θ̂ − θ| of the estimated error against the true one (sensing agents).
 
     .venv/bin/python benchmarks/diagnose_hard_failures.py \\
         checkpoints/ablations/plateroll-wide-seed0/eval-plateroll-test-hard \\
@@ -104,16 +106,24 @@ def main() -> None:
         failed = [int(r["episode"]) for r, ok, el in zip(rr, s, m, strict=True) if el and not ok]
         print(f"  replaying {min(args.replay, len(failed))} of {len(failed)} failed elongated "
               "episodes: final error θ, its part along the contact axis d, the rest, "
-              "|d|/(2ρ_max)")
-        along, rest = [], []
+              "|d|/(2ρ_max); the nearest θ and its step; mean |action| over the second half")
+        along, rest, nearest, stall, misled = [], [], [], [], []
         for i in failed[: args.replay]:
             seed, options = suite.episode(i, len(core.objects))
             obs, _ = env.reset(seed=seed, options=options)
-            done = False
+            done, errors, speeds = False, [], []
             while not done:
                 action, _ = agent.predict(obs, deterministic=True)
-                obs, _, terminated, truncated, _ = env.step(action)
+                obs, _, terminated, truncated, info = env.step(action)
+                errors.append(float(info["orientation_error"]))
+                if "estimated_orientation_error" in info:
+                    misled.append(abs(float(info["estimated_orientation_error"]) - errors[-1]))
+                speeds.append(float(np.linalg.norm(action)))
                 done = terminated or truncated
+            best = int(np.argmin(errors))
+            late = float(np.mean(speeds[len(speeds) // 2:]))
+            nearest.append(errors[best])
+            stall.append(late)
             R = core.physics.rotation()[0]
             rv = quat_to_rotvec(matrix_to_quat(core.R_goal[0] @ R.T))
             top, bottom = core.physics.contacts()
@@ -124,10 +134,15 @@ def main() -> None:
             body = core.objects[core.physics.object_index[0]]
             print(f"    episode {i:3d} {body.name:26s} θ {np.linalg.norm(rv):.3f}  along d "
                   f"{abs(a):.3f}  rest {rest[-1]:.3f}  |d|/(2ρ_max) "
-                  f"{np.linalg.norm(d) / (2 * body.max_radius):.2f}")
+                  f"{np.linalg.norm(d) / (2 * body.max_radius):.2f}  nearest {errors[best]:.3f} "
+                  f"at step {best + 1}  late |a| {late:.3f}")
         if along:
             print(f"  median |along d| {np.median(along):.3f} rad, median rest "
-                  f"{np.median(rest):.3f} rad")
+                  f"{np.median(rest):.3f} rad, median nearest θ {np.median(nearest):.3f} rad, "
+                  f"median late |a| {np.median(stall):.3f} (a full-speed action: 1 to √2)")
+            if misled:
+                print(f"  the estimate's error θ̂ against the true θ, worst over every step of "
+                      f"these episodes: {max(misled):.2e} rad")
 
 
 if __name__ == "__main__":
