@@ -651,7 +651,8 @@ def test_pose_correction_option_observes_its_residual_and_is_reproducible():
         objects = object_set("star", "test").objects[:2]
         physics = AnalyticPhysics(4, objects)
         sensing = SensingConfig(pose_correction=True, observe_pose_residual=True,
-                                correction_coverage=0.2, sensor_rate=1 / 0.15)
+                                correction_coverage=0.2, sensor_rate=1 / 0.15,
+                                correction_drift=1e-3)
         core = RollingCore(TaskConfig(dt=0.15, max_steps=200), physics, objects_named=True,
                            privileged=False, sensing=sensing, shape_degree=4)
         core.seed(np.arange(4), [5, 6, 7, 8])

@@ -101,22 +101,33 @@ class SensingConfig:
     pose_correction: bool = False
     """Correct (R̂, ô) with the reconstruction after every step once it has coverage: an
     iterated EKF update from the step's last located contacts
-    (:func:`~rollrl.sensing.correction.correct_pose`)."""
+    (:func:`~rollrl.sensing.correction.correct_pose`) against a map of the samples taken while
+    the pose was trusted (``correction_trust``).  Off by default: it does not reduce the drift
+    in the env yet (docs/results.md, *Pose correction*)."""
     correction_coverage: float = 0.5
     """Coverage from which a sub-env's pose is corrected (its fit must also exist)."""
     correction_sigma: float = 2e-4
-    """σ of each component of the correction's residual, m (the fit's error dominates)."""
-    correction_drift: float = 0.01
+    """Least σ of each component of the correction's residual, m; a row's σ is the larger of
+    this and its fit's residual standard deviation (the map's error dominates: a σ below it
+    makes updates worse than none)."""
+    correction_drift: float | None = None
     """Growth of the pose prior between corrections: σ_θ grows by this × the angle rolled
-    (rad/rad) and σ_o by this × ρ̄ × the angle rolled (added in variance)."""
+    (rad/rad) and σ_o by this × ρ̄ × the angle rolled (linearly: the drift is systematic).
+    None: the integration's measured drift envelope at the step's readings
+    (:func:`drift_envelope`, 6 % per radian at one reading per step, 0.019 % at ten)."""
     correction_revisit: int = 10
     """A correction uses a reading only where it closes a loop: the body directions of both
     contacts (at the predicted pose) were first covered at least this many steps ago, so the
     map there was built from samples of an earlier pass (a fresh region is extrapolation, and
     the last steps' samples carry the same drift as the pose)."""
+    correction_trust: float = 2e-3
+    """The correction's map takes a step's samples only while the pose is trusted to this,
+    σ_θ·ρ̄ + σ_o ≤ it (m): samples located with a drifted pose would carry the drift into the
+    map against which the pose is corrected."""
     correction_gate: float = 3.0
-    """Reject an update whose normalized residual ‖r‖/(σ√8) before it exceeds this (χ² gate
-    against map errors)."""
+    """Reject an update whose normalized innovation √(rᵀS⁻¹r/8) before it exceeds this, S =
+    J P Jᵀ + σ²I the innovation's covariance (a χ² gate against map errors and wrong
+    matches; normalizing by σ alone rejected every update once the drift exceeded a few σ)."""
     observe_pose_residual: bool = False
     """Add the observation field ``pose_residual``: the correction's normalized residual
     ‖r‖/(σ√8) after the update and the prior's σ_θ (rad); zeros where not corrected."""
@@ -138,8 +149,11 @@ class SensingConfig:
         if int(self.correction_revisit) < 1:
             raise InvalidInputError(f"correction_revisit must be ≥ 1, got "
                                     f"{self.correction_revisit!r}")
-        for name in ("correction_sigma", "correction_drift", "correction_gate"):
+        for name in ("correction_sigma", "correction_drift", "correction_gate",
+                     "correction_trust"):
             v = getattr(self, name)
+            if v is None and name == "correction_drift":
+                continue
             if not (np.isfinite(v) and v > 0):
                 raise InvalidInputError(f"{name} must be a finite number > 0, got {v!r}")
 
@@ -156,6 +170,16 @@ class SensingConfig:
                 f"control step of dt = {dt} s; it must be in [1, 10000] (rate ≥ {0.5 / dt:.4g} "
                 f"Hz)")
         return k
+
+
+def drift_envelope(k: int) -> float:
+    """Drift of the dead-reckoned rotation per radian rolled at k readings per step, rad/rad.
+
+    0.06·k^(−2.5): an envelope of the p95 drift measured on the worst body, the 12.5/15/45 mm
+    cigar, by ``benchmarks/bench_sensing.py`` (k = 1: 6.3 %, k = 5: 0.12 %, k = 6: 0.096 %,
+    k = 10: 0.017 %; the rule gives 6 %, 0.11 %, 0.068 %, 0.019 %).
+    """
+    return 0.06 * float(k) ** -2.5
 
 
 class _RowNormals:
@@ -197,6 +221,11 @@ class _Sensing:
         self.stats = SHStatistics(B, config.shape_degree)
         self.coverage = DirectionCoverage(B, config.coverage_subdivisions, config.coverage_radius)
         self.p = self.stats.p
+        # The correction's map: only samples taken while the pose was trusted.
+        self.anchor = SHStatistics(B, config.shape_degree)
+        self.anchor_f = np.zeros((B, self.p))
+        self.known = np.zeros(B, dtype=bool)  # rows whose correction map was given (use_map)
+        self.known_sigma = np.zeros(B)
         self.upper = np.zeros((B, 3))  # last valid located contacts
         self.lower = np.zeros((B, 3))
         self.coefficients = np.zeros((B, self.p))
@@ -249,6 +278,9 @@ class _Sensing:
         self.first_seen[mask] = np.iinfo(np.int64).max // 2
         self.corrections[mask] = 0
         self.stats.reset(mask)
+        self.anchor.reset(mask)
+        self.anchor_f[mask] = 0.0
+        self.known[mask] = False
         self.coverage.reset(mask)
         valid = np.zeros(physics.num_envs, dtype=bool)
         valid[rows[est.valid]] = True
@@ -278,21 +310,28 @@ class _Sensing:
         R_before = self.pose.R.copy()
         self.pose.update_readings(up, low, valid, v_up, np.zeros_like(v_up), h)
         if self.config.pose_correction:
-            self._correct(R_before, valid[:, -1], t)
+            self._correct(R_before, valid[:, -1], t, valid.shape[1])
         was = self.coverage.covered.copy()
         self._add(valid[:, -1])
+        if self.config.pose_correction:
+            self._add_anchor(valid[:, -1], physics)
         fresh = self.coverage.covered & ~was
         self.first_seen[fresh] = np.broadcast_to(t[:, None], fresh.shape)[fresh]
         if len(refit):
             self._refit(refit, physics)
 
-    def _correct(self, R_before: np.ndarray, valid: np.ndarray, t: np.ndarray) -> None:
-        """Grow the pose prior by the angle rolled; correct the rows that close a loop.
+    def _correct(self, R_before: np.ndarray, valid: np.ndarray, t: np.ndarray, k: int) -> None:
+        """Propagate the pose prior over the step; correct the rows that close a loop.
 
+        The prior's error δ = (δθ, δo) is world-frame, so the step's rotation G turns it
+        (P ← G P Gᵀ blockwise), and its standard deviation grows *linearly* with the angle
+        rolled (σ ← σ + c·Δθ: the integration's drift is systematic, not a random walk), with
+        c = ``correction_drift`` or the integration's drift envelope at k readings per step.
         A row is corrected when its coverage and fit exist, and the body directions of both
         located contacts (at the predicted pose) are within the coverage radius of directions
-        first covered ≥ ``correction_revisit`` steps ago; the update is kept where its
-        residual before passes the χ² gate.
+        first covered ≥ ``correction_revisit`` steps ago; its measurement σ is the fit's own
+        residual (at least ``correction_sigma``); the update is kept where the normalized
+        innovation passes the gate.
         """
         from rollrl.geometry.so3 import rotation_angle_between
         from rollrl.sensing.correction import correct_pose
@@ -300,11 +339,16 @@ class _Sensing:
         cfg = self.config
         rolled = rotation_angle_between(self.pose.R, R_before)
         radius = np.maximum(self.coefficients[:, 0] / np.sqrt(4 * np.pi), 1e-3)
-        q = (cfg.correction_drift * rolled) ** 2
-        self.P[:, :3, :3] += q[:, None, None] * np.eye(3)
-        self.P[:, 3:, 3:] += (q * radius**2)[:, None, None] * np.eye(3)
-        rows = np.flatnonzero(valid & (self.coverage.fraction >= cfg.correction_coverage)
-                              & (self.stats.count >= self.p))
+        G = np.zeros((len(rolled), 6, 6))
+        G[:, :3, :3] = G[:, 3:, 3:] = self.pose.R @ np.swapaxes(R_before, 1, 2)
+        self.P = G @ self.P @ np.swapaxes(G, 1, 2)
+        c_drift = drift_envelope(k) if cfg.correction_drift is None else cfg.correction_drift
+        for blk, scale in ((slice(0, 3), 1.0), (slice(3, 6), radius)):
+            sd = np.sqrt(np.trace(self.P[:, blk, blk], axis1=1, axis2=2) / 3.0)
+            grow = (sd + c_drift * scale * rolled) ** 2 - sd**2
+            self.P[:, blk, blk] += grow[:, None, None] * np.eye(3)
+        rows = np.flatnonzero(valid & (self.known | (
+            (self.coverage.fraction >= cfg.correction_coverage) & (self.anchor.count >= self.p))))
         if rows.size == 0:
             return
         c = np.stack([self.upper[rows], self.lower[rows]], axis=1) - self.pose.o[rows, None]
@@ -312,18 +356,77 @@ class _Sensing:
         d = pts / np.linalg.norm(pts, axis=-1, keepdims=True)
         near = np.einsum("nki,ji->nkj", d, self.coverage.directions) >= self.coverage.cos_radius
         old = self.first_seen[rows] <= (t[rows] - cfg.correction_revisit)[:, None]  # [n, K]
-        revisit = np.all(np.any(near & old[:, None, :], axis=2), axis=1)
+        revisit = np.all(np.any(near & old[:, None, :], axis=2), axis=1) | self.known[rows]
         rows = rows[revisit]
         if rows.size == 0:
             return
-        res = correct_pose(self.coefficients[rows], self.pose.R[rows], self.pose.o[rows],
-                           self.P[rows], self.upper[rows], self.lower[rows],
-                           cfg.correction_sigma)
-        keep = res.residual_before <= cfg.correction_gate
+        sigma = np.where(self.known[rows], self.known_sigma[rows],
+                         np.maximum(cfg.correction_sigma, self.fit_error(rows)))
+        res = correct_pose(self.anchor_f[rows], self.pose.R[rows], self.pose.o[rows],
+                           self.P[rows], self.upper[rows], self.lower[rows], sigma)
+        # The gate; and the update must fit the contacts better than the prior did (a
+        # Gauss–Newton step that lands in another basin of the map raises the residual).
+        keep = (np.sqrt(res.nis / 8.0) <= cfg.correction_gate) & (
+            res.residual_after < res.residual_before)
         rows = rows[keep]
         self.pose.R[rows], self.pose.o[rows], self.P[rows] = res.R[keep], res.o[keep], res.P[keep]
         self.residual[rows] = res.residual_after[keep]
         self.corrections[rows] += 1
+
+    def fit_error(self, rows: np.ndarray) -> np.ndarray:
+        """The fit's residual standard deviation √(RSS/(n − p)) of rows [k] (m), [k].
+
+        RSS = yᵀy − 2fᵀXᵀy + fᵀXᵀXf from the streaming statistics and the current fit f.
+        """
+        stats, f = self.anchor, self.anchor_f[rows, :self.p]
+        if self.anchor_f.shape[1] != self.p:  # a larger given map elsewhere: zero-padded
+            f = np.where(self.known[rows, None], 0.0, f)
+        b = stats.rho_moments[rows]
+        G = stats.gram(rows)
+        rss = stats.sum_rho2[rows] - 2 * np.sum(f * b, axis=1) + np.einsum(
+            "ni,nij,nj->n", f, G, f)
+        dof = np.maximum(stats.count[rows] - self.p, 1.0)
+        return np.sqrt(np.maximum(rss, 0.0) / dof)
+
+    def use_map(self, rows, coefficients, sigma) -> None:
+        """Correct rows against a given map until their next reset (a known shape).
+
+        Args:
+            rows: sub-envs, [k] int.
+            coefficients: ρ of each row's body in the *estimate's* frame (the world axes at the
+                episode start, origin the midpoint of the first contacts), [k, p'] (m), any
+                degree.
+            sigma: the map's error (m), one number or [k].
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        f = np.asarray(coefficients, dtype=np.float64)
+        if f.ndim != 2 or f.shape[0] != rows.size:
+            raise InvalidInputError(f"use_map: coefficients must be [k = {rows.size}, p], got "
+                                    f"{f.shape}")
+        sig = np.broadcast_to(np.asarray(sigma, dtype=np.float64), rows.shape)
+        if not np.all(np.isfinite(sig) & (sig > 0)):
+            raise InvalidInputError(f"use_map: sigma must be finite and > 0 m, got {sigma!r}")
+        if f.shape[1] != self.anchor_f.shape[1]:
+            grown = np.zeros((self.anchor_f.shape[0], f.shape[1]))
+            grown[:, :min(f.shape[1], self.p)] = self.anchor_f[:, :min(f.shape[1], self.p)]
+            self.anchor_f = grown
+        self.anchor_f[rows] = f
+        self.known[rows] = True
+        self.known_sigma[rows] = sig
+
+    def _add_anchor(self, valid: np.ndarray, physics: GripperPhysics) -> None:
+        """Add the samples of rows whose pose is trusted (σ_θ·ρ̄ + σ_o ≤ correction_trust)."""
+        radius = np.maximum(self.coefficients[:, 0] / np.sqrt(4 * np.pi), 1e-3)
+        sd_t = np.sqrt(np.trace(self.P[:, :3, :3], axis1=1, axis2=2) / 3.0)
+        sd_o = np.sqrt(np.trace(self.P[:, 3:, 3:], axis1=1, axis2=2) / 3.0)
+        trusted = valid & ~self.known & (sd_t * radius + sd_o <= self.config.correction_trust)
+        if not trusted.any():
+            return
+        pts, mask = self.pose.body_points(self.upper, self.lower, trusted)
+        self.anchor.add(pts, mask)
+        rows = np.flatnonzero(trusted & (self.anchor.count >= self.p))
+        if rows.size:
+            self.anchor_f[rows, :self.p] = self._solve(self.anchor, rows, physics)
 
     def _add(self, valid: np.ndarray) -> None:
         pts, mask = self.pose.body_points(self.upper, self.lower, valid)
@@ -342,7 +445,11 @@ class _Sensing:
         """
         if rows.size == 0:
             return
-        stats, lam = self.stats, self.config.shape_lambda
+        self.coefficients[rows] = self._solve(self.stats, rows, physics)
+
+    def _solve(self, stats, rows: np.ndarray, physics: GripperPhysics) -> np.ndarray:
+        """The fit of :meth:`_refit` from ``stats`` at rows, [k, p] (m)."""
+        lam = self.config.shape_lambda
         n = stats.count[rows]
         f = np.zeros((rows.size, self.p))
         valid = n >= stats.p
@@ -361,7 +468,7 @@ class _Sensing:
                 r = stats.rho_moments[rows, 0] * np.sqrt(4 * np.pi) / n  # mean ρ
             r = np.where(np.isfinite(r) & (n > 0), r, 0.5 * physics.plate_position()[rows, 2])
             f[bad, 0] = r[bad] * np.sqrt(4 * np.pi)
-        self.coefficients[rows] = f
+        return f
 
 
 class RollingCore:

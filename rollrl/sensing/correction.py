@@ -21,7 +21,11 @@ Gauss–Newton method on the MAP cost ‖r(δ)‖²/σ² + δᵀP⁻¹δ) takes
 
 J_i = ∂r/∂δ at δ_i (forward differences), and P ← (I − K J) P.  Directions the contacts do not
 see (a sphere's rotation, a body's symmetry) keep their prior.  The normalized residual
-‖r‖/(σ√8) before and after the update is what a policy may observe.  Batched over sub-envs
+‖r‖/(σ√8) before and after the update is what a policy may observe; the normalized innovation
+squared r₀ᵀ S₀⁻¹ r₀ (S₀ = J₀ P J₀ᵀ + σ² I at the prior) is what a gate should test, since a
+drifted prior makes ‖r₀‖ large however good the map.  σ must cover the map's error at the
+contacts: below it an update makes the pose worse even on a degree-12 fit of the true body
+(benchmarks/diagnose_pose_correction.py).  Batched over sub-envs
 (each its own coefficients); no loops over them.
 """
 
@@ -91,6 +95,8 @@ class CorrectionResult:
         P: posterior covariance of (δθ, δo) [n, 6, 6] (rad², m²).
         residual_before: ‖r‖/(σ√8) at the prior estimate, [n].
         residual_after: the same at the corrected estimate, [n].
+        nis: the normalized innovation squared r₀ᵀ S₀⁻¹ r₀ at the prior, S₀ = J P Jᵀ + σ² I
+            [n] (χ² with 8 degrees of freedom where the prior and σ are right): the gate.
     """
 
     R: np.ndarray
@@ -98,6 +104,7 @@ class CorrectionResult:
     P: np.ndarray
     residual_before: np.ndarray
     residual_after: np.ndarray
+    nis: np.ndarray
 
 
 def correct_pose(f, R, o, P, c_upper, c_lower, sigma: float, iterations: int = 3,
@@ -112,25 +119,31 @@ def correct_pose(f, R, o, P, c_upper, c_lower, sigma: float, iterations: int = 3
             semi-definite.
         c_upper: located upper contacts [n, 3] (world, m).
         c_lower: located lower contacts [n, 3].
-        sigma: standard deviation σ of each residual component (m): the fit's error plus the
-            contacts' location error.
+        sigma: standard deviation σ of each residual component (m), one number or one per
+            row [n]: the map's error at the contacts plus their location error.  A σ below the
+            map's true error makes the update worse than none (diagnose_pose_correction.py).
         iterations: Gauss–Newton iterations.
         fd_step: forward-difference step of the Jacobian (rad; m after scaling by ρ̄).
 
     Returns:
         A :class:`CorrectionResult`.
     """
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise InvalidInputError(f"correct_pose: sigma must be a finite number > 0 m, got {sigma}")
-    if int(iterations) < 1:
-        raise InvalidInputError(f"correct_pose: iterations must be ≥ 1, got {iterations}")
     f = np.asarray(f, dtype=np.float64)
     n = f.shape[0]
+    sig = np.asarray(sigma, dtype=np.float64)
+    if sig.ndim > 1 or (sig.ndim == 1 and sig.shape != (n,)) or not np.all(
+            np.isfinite(sig) & (sig > 0)):
+        raise InvalidInputError(f"correct_pose: sigma must be a finite number > 0 m or one per "
+                                f"row [{n}], got {sigma!r}")
+    if int(iterations) < 1:
+        raise InvalidInputError(f"correct_pose: iterations must be ≥ 1, got {iterations}")
+    sig = np.broadcast_to(sig, (n,))
     scale = f[:, 0] / np.sqrt(4 * np.pi)  # ρ̄ [n]
     steps = np.concatenate([np.full((n, 3), fd_step), fd_step * scale[:, None] * np.ones(3)],
                            axis=1)  # [n, 6]
-    s2 = sigma * sigma
+    s2 = (sig * sig)[:, None, None]
     delta = np.zeros((n, 6))
+    nis = None
     r0 = contact_residual(f, R, o, c_upper, c_lower)
     r = r0
     J = np.zeros((n, 8, 6))
@@ -145,11 +158,13 @@ def correct_pose(f, R, o, P, c_upper, c_lower, sigma: float, iterations: int = 3
             J[:, :, j] = (contact_residual(f, Rj, oj, c_upper, c_lower) - r) / steps[:, j:j + 1]
         S = J @ P @ np.swapaxes(J, 1, 2) + s2 * np.eye(8)
         K = np.linalg.solve(S, J @ P).swapaxes(1, 2)  # P Jᵀ S⁻¹ (S, P symmetric)
+        if nis is None:
+            nis = np.einsum("ni,ni->n", r0, np.linalg.solve(S, r0[..., None])[..., 0])
         delta = np.einsum("nij,nj->ni", K, np.einsum("nij,nj->ni", J, delta) - r)
     R1, o1 = _perturbed(R, o, delta)
     r1 = contact_residual(f, R1, o1, c_upper, c_lower)
     P1 = (np.eye(6) - K @ J) @ P
     P1 = 0.5 * (P1 + np.swapaxes(P1, 1, 2))
-    norm = sigma * np.sqrt(8.0)
+    norm = sig * np.sqrt(8.0)
     return CorrectionResult(R1, o1, P1, np.linalg.norm(r0, axis=1) / norm,
-                            np.linalg.norm(r1, axis=1) / norm)
+                            np.linalg.norm(r1, axis=1) / norm, nis)

@@ -1,0 +1,148 @@
+"""The pose correction's filter in the env (issue 19, item 3; docs/results.md, *Pose correction*).
+
+Checks of :func:`~rollrl.sensing.correct_pose`'s gate statistic, of the env's prior between
+updates (transport by the step's rotation, linear growth) and of the map the diagnosis uses.
+The in-env claim of issue 19 (the correction reduces drift against the true pose) is not
+tested: it does not hold yet (docs/results.md; benchmarks/diagnose_pose_correction.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rollrl.envs import AnalyticPhysics, RollingCore, SensingConfig
+from rollrl.envs.core import drift_envelope
+from rollrl.envs.objects import object_set
+from rollrl.envs.task import TaskConfig
+from rollrl.errors import InvalidInputError
+from rollrl.geometry import Ellipsoid, StarSurface
+from rollrl.geometry.so3 import exp_so3, matrix_to_quat, random_rotations, rotation_angle_between
+from rollrl.kinematics.plates import Plates
+from rollrl.sensing import noise_model
+from rollrl.sensing.correction import contact_residual, correct_pose
+
+DT = 0.15
+CIGAR = (0.0125, 0.015, 0.045)
+
+
+def _placed_ellipsoid(axes, R0, shift, degree: int) -> np.ndarray:
+    """Degree-N projection of ρ of the ellipsoid x ↦ R0 x + shift about the origin, [p].
+
+    The ray t·d meets the surface (t d − s)ᵀ M (t d − s) = 1, M = R0 A R0ᵀ, A = diag(1/a²):
+    t = (dᵀMs + √((dᵀMs)² − dᵀMd (sᵀMs − 1))) / dᵀMd (the origin inside: sᵀMs < 1).
+    """
+    M = R0 @ np.diag(1.0 / np.asarray(axes) ** 2) @ R0.T
+
+    def rho(u, v):
+        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
+        dMd = np.einsum("...i,ij,...j->...", d, M, d)
+        dMs = d @ (M @ shift)
+        return (dMs + np.sqrt(dMs**2 - dMd * (shift @ M @ shift - 1.0))) / dMd
+
+    return StarSurface.from_function(rho, degree).coefficients
+
+
+def _core(obj, n, rate, steps, **sensing):
+    physics = AnalyticPhysics(n, [obj])
+    cfg = SensingConfig(sensor_rate=rate, **sensing)
+    core = RollingCore(TaskConfig(dt=DT, max_steps=steps + 1), physics, objects_named=True,
+                       privileged=False, sensing=cfg, shape_degree=4,
+                       sensor_noise=noise_model("nano17"))
+    core.seed(np.arange(n), 100 + np.arange(n))
+    core.reset(np.arange(n))
+    return core
+
+
+def test_placed_ellipsoid_map_is_the_body():
+    """The test's map: the placed ellipsoid's ρ at degree 12 puts the contacts of the true pose
+    on the surface with normals ±e_z (residual 1.7e-4 / 3.7e-4 m median in
+    benchmarks/diagnose_pose_correction.py, part A; a wrong R0 or sign of the shift fails)."""
+    rng = np.random.default_rng(3)
+    R0 = random_rotations(1, rng)[0]
+    shift = np.array([1e-3, -2e-3, 0.5e-3])
+    f = _placed_ellipsoid(CIGAR, R0, shift, 12)
+    plates = Plates(Ellipsoid(CIGAR))
+    x = plates.initial_state(matrix_to_quat(random_rotations(32, rng)))
+    R, o = plates.rotation(x), x[:, 9:12]
+    c1, c2 = plates.contacts(x)
+    # The map's frame: x_map = R0 x_body + shift, so its pose is (R R0ᵀ, o − R R0ᵀ shift).
+    Rm = R @ R0.T
+    om = o - np.einsum("nij,j->ni", Rm, shift)
+    r = np.abs(contact_residual(np.tile(f, (32, 1)), Rm, om, c1, c2))
+    assert np.median(r) < 1e-3
+    wrong = np.abs(contact_residual(np.tile(f, (32, 1)), R, om, c1, c2))
+    assert np.median(wrong) > 3 * np.median(r)
+
+
+def test_innovation_statistic_is_the_mahalanobis_norm():
+    """nis = r₀ᵀ S₀⁻¹ r₀, S₀ = J P Jᵀ + σ² I with J by central differences here (the filter
+    uses forward ones): equal to the differences' error, ~1e-6 relative.  Per-row σ works as
+    σ row by row."""
+    obj = object_set("star", "test")[0]
+    plates = Plates(obj.surface)
+    rng = np.random.default_rng(4)
+    n = 6
+    x = plates.initial_state(matrix_to_quat(random_rotations(n, rng)))
+    R, o = plates.rotation(x), x[:, 9:12]
+    c1, c2 = plates.contacts(x)
+    f = np.tile(obj.coefficients, (n, 1))
+    Rp = exp_so3(rng.normal(0, 0.02, (n, 3))) @ R
+    op = o + rng.normal(0, 5e-4, (n, 3))
+    P = np.zeros((n, 6, 6))
+    P[:, :3, :3] = np.eye(3) * 0.03**2
+    P[:, 3:, 3:] = np.eye(3) * 1e-3**2
+    sigma = np.array([1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 1e-2])
+    res = correct_pose(f, Rp, op, P, c1, c2, sigma)
+    h = 1e-6
+    J = np.zeros((n, 8, 6))
+    for j in range(6):
+        dp = np.zeros((n, 6))
+        dp[:, j] = h if j < 3 else h * 0.03
+        rp = contact_residual(f, exp_so3(dp[:, :3]) @ Rp, op + dp[:, 3:], c1, c2)
+        rm = contact_residual(f, exp_so3(-dp[:, :3]) @ Rp, op - dp[:, 3:], c1, c2)
+        J[:, :, j] = (rp - rm) / (2 * dp[:, j:j + 1])
+    r0 = contact_residual(f, Rp, op, c1, c2)
+    S = J @ P @ np.swapaxes(J, 1, 2) + (sigma**2)[:, None, None] * np.eye(8)
+    nis = np.einsum("ni,ni->n", r0, np.linalg.solve(S, r0[..., None])[..., 0])
+    np.testing.assert_allclose(res.nis, nis, rtol=1e-3)
+    one = correct_pose(f[2:3], Rp[2:3], op[2:3], P[2:3], c1[2:3], c2[2:3], sigma[2])
+    np.testing.assert_allclose(one.R, res.R[2:3], atol=1e-12)
+    with pytest.raises(InvalidInputError, match="sigma"):
+        correct_pose(f, Rp, op, P, c1, c2, sigma[:3])
+    with pytest.raises(InvalidInputError, match="sigma"):
+        correct_pose(f, Rp, op, P, c1, c2, -1.0)
+
+
+def test_prior_turns_with_the_body_and_grows_linearly():
+    """Between updates P ← G P Gᵀ (blockwise, G the estimate's step rotation) and σ grows by
+    c·Δθ̂ in standard deviation, c = drift_envelope(k) by default: checked against both rules
+    applied here step by step (no update happens: coverage 1 is never reached).  Without the
+    transport the anisotropic start P would stay in the world axes and fail; with growth in
+    variance (the old random walk) σ would be √(Σ(cΔθ)²), far smaller."""
+    obj = object_set("ellipsoids", "test")[5]
+    n = 3
+    core = _core(obj, n, 1 / DT, 12, pose_correction=True, correction_coverage=1.0)
+    s = core.sensing
+    P0 = np.zeros((n, 6, 6))
+    P0[:, 0, 0], P0[:, 4, 4] = 0.05**2, 1e-3**2
+    s.P[:] = P0
+    P = P0.copy()
+    rng = np.random.default_rng(5)
+    c = drift_envelope(1)
+    for _ in range(12):
+        R_before = s.pose.R.copy()
+        radius = np.maximum(s.coefficients[:, 0] / np.sqrt(4 * np.pi), 1e-3)
+        core.step(rng.uniform(-1, 1, (n, 2)))
+        G = s.pose.R @ np.swapaxes(R_before, 1, 2)
+        rolled = rotation_angle_between(s.pose.R, R_before)
+        for blk, scale in ((slice(0, 3), 1.0), (slice(3, 6), radius)):
+            Pb = G @ P[:, blk, blk] @ np.swapaxes(G, 1, 2)
+            sd = np.sqrt(np.trace(Pb, axis1=1, axis2=2) / 3)
+            grow = (sd + c * scale * rolled) ** 2 - sd**2
+            P[:, blk, blk] = Pb + grow[:, None, None] * np.eye(3)
+        P[:, :3, 3:] = G @ P[:, :3, 3:] @ np.swapaxes(G, 1, 2)
+        P[:, 3:, :3] = np.swapaxes(P[:, :3, 3:], 1, 2)
+        np.testing.assert_allclose(s.P, P, rtol=1e-10, atol=1e-18)
+    assert s.corrections.sum() == 0
+    assert drift_envelope(1) == pytest.approx(0.06) and drift_envelope(10) < 2e-4
