@@ -1,7 +1,7 @@
 """Drift of the sensing pose estimate: sensor rate, noise, body family and aspect ratio.
 
 Run:  .venv/bin/python benchmarks/bench_sensing.py [--envs 16] [--steps 40] [--quick]
-      [--json FILE]
+      [--json FILE] [--pose-correction]
 
 What it measures (issue 19), with the env's own sensing pipeline (:class:`RollingCore`: F/T
 sensor → located contacts → :class:`~rollrl.sensing.PoseIntegrator`), random actions
@@ -144,6 +144,19 @@ def speed(rate: float, n_envs: int, seconds: float) -> float:
     return best
 
 
+def correction_rows(n_envs: int) -> None:
+    """``--pose-correction``: final_gap with and without the correction (Nano17 noise)."""
+    print("plateroll-test bodies, 100 random-action steps: |θ̂ − θ| at the end, rad (median / "
+          "p95 / max), and the estimate's rotation error (median / max)")
+    for rname in ("1/dt", "67 Hz"):
+        for corr in (False, True):
+            gap, rot = final_gap(RATES[rname], "nano17", n_envs, correction=corr)
+            print(f"  {rname:6s} {'+ correction' if corr else 'integration':12s}: "
+                  f"{np.median(gap):.4f} / {np.percentile(gap, 95):.4f} / {gap.max():.4f}   "
+                  f"rotation {np.median(rot):.4f} / {rot.max():.4f}  (n = {gap.size})",
+                  flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--envs", type=int, default=16, help="sub-envs per body and setting")
@@ -151,7 +164,13 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="ellipsoid A=4 and cigar only")
     ap.add_argument("--seconds", type=float, default=3.0, help="timing window")
     ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--pose-correction", action="store_true",
+                    help="only the plateroll-test final-error rows, with and without "
+                         "pose_correction, at one reading per step and the default rate")
     args = ap.parse_args()
+    if args.pose_correction:
+        correction_rows(max(24, args.envs))
+        return
     results: dict = {"drift": {}, "final_gap": {}, "speed": {}}
     objs = bodies()
     if args.quick:

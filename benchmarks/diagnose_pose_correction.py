@@ -15,9 +15,10 @@ A. **The update alone** (no env): a 12.5/15/45 mm "cigar" between the plates at 
 B. **In the env** at one reading per step (``sensor_rate = 1/dt``, where the integration
    drifts), Nano17 noise, random actions, ``--envs`` seeded episodes of ``--steps`` steps on
    the cigar: the rotation error of the estimate against the true rotation since the start at
-   the end, without correction; with it against a known map (the body's degree-4 fit in the
-   estimate's frame, :meth:`use_map`, σ its residual at the truth); with the env's own map
-   from every sample (``correction_trust`` = ∞); with the default trusted-sample map.
+   the end, without correction; with it against a known map (the body's degree-4, 8 or 12
+   fit in the estimate's frame, ``use_map``, σ about its residual at the truth); with the
+   env's own map from every sample (``correction_trust`` = ∞); with the default map of
+   trusted samples.
 C. The same at the default 66.7 Hz (the integration's drift is ~0.02 %/rad there).
 """
 
@@ -107,7 +108,8 @@ def update_alone(n: int = 64, seed: int = 1) -> None:
 
 
 def episode_errors(rate: float, n_envs: int, steps: int, *, correction: bool,
-                   known: bool = False, seed: int = 0, **config) -> tuple[np.ndarray, int]:
+                   known: int | None = None, sigma: float = 3e-3, seed: int = 0,
+                   **config) -> tuple[np.ndarray, int]:
     """End-of-episode |R̂ vs R R₀ᵀ| (rad) [n_envs] and the updates accepted (parts B, C)."""
     obj = cigar()
     sensing = SensingConfig(sensor_rate=rate, pose_correction=correction, **config)
@@ -121,11 +123,10 @@ def episode_errors(rate: float, n_envs: int, steps: int, *, correction: bool,
     core.reset(rows)
     s = core.sensing
     R0 = physics.rotation().copy()
-    if known:  # the body in the estimate's frame: x_est = R0 x + (o0 − ô0)
+    if known is not None:  # the body in the estimate's frame: x_est = R0 x + (o0 − ô0)
         shift = physics.position() - s.pose.o
-        f = ellipsoid_map(CIGAR, R0, shift, 4)
-        # σ: the degree-4 fit's residual at the true pose, 3–5 mm (part A).
-        s.use_map(rows, f, 3e-3)
+        # σ: ≥ the degree-N fit's residual at the true pose (part A).
+        s.use_map(rows, ellipsoid_map(CIGAR, R0, shift, known), sigma)
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         core.step(rng.uniform(-1, 1, (n_envs, 2)))
@@ -134,17 +135,19 @@ def episode_errors(rate: float, n_envs: int, steps: int, *, correction: bool,
     return e, int(s.corrections.sum())
 
 
-def in_env(rate: float, label: str, n_envs: int, steps: int) -> None:
+def in_env(rate: float, label: str, n_envs: int, steps: int, known_degrees=(4,)) -> None:
     """Parts B and C of the module doc."""
     print(f"\n{label}: cigar, {n_envs} episodes × {steps} random steps, Nano17; rotation error "
           "at the end (rad)")
     print("| estimate | median | mean | max | updates accepted |")
     print("|---|---|---|---|---|")
-    rows = (("integration alone", {"correction": False}),
-            ("+ correction, known degree-4 map (σ 3 mm)", {"correction": True, "known": True}),
-            ("+ correction, env map from every sample", {"correction": True,
-                                                        "correction_trust": 1e9}),
-            ("+ correction, env defaults (trusted samples)", {"correction": True}))
+    sigmas = {4: 3e-3, 8: 2e-3, 12: 1e-3}
+    rows = [("integration alone", {"correction": False})]
+    rows += [(f"+ correction, known degree-{N} map (σ {sigmas[N] * 1e3:g} mm)",
+              {"correction": True, "known": N, "sigma": sigmas[N]}) for N in known_degrees]
+    rows += [("+ correction, env map from every sample", {"correction": True,
+                                                         "correction_trust": 1e9}),
+             ("+ correction, env defaults (trusted samples)", {"correction": True})]
     for name, kw in rows:
         t0 = time.perf_counter()
         e, nc = episode_errors(rate, n_envs, steps, **kw)
@@ -158,7 +161,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100, help="steps per episode")
     args = ap.parse_args()
     update_alone()
-    in_env(1 / DT, "B. one reading per step", args.envs, args.steps)
+    in_env(1 / DT, "B. one reading per step", args.envs, args.steps, (4, 8, 12))
     in_env(200 / 3, "C. 66.7 Hz (the default)", args.envs, args.steps)
 
 

@@ -2,8 +2,10 @@
 
 Checks of :func:`~rollrl.sensing.correct_pose`'s gate statistic, of the env's prior between
 updates (transport by the step's rotation, linear growth) and of the map the diagnosis uses.
-The in-env claim of issue 19 (the correction reduces drift against the true pose) is not
-tested: it does not hold yet (docs/results.md; benchmarks/diagnose_pose_correction.py).
+In the env (issue 19's claim, with a known map): on a body where the integration alone drifts,
+the correction against an accurate map brings the estimate closer to the true rotation.  With
+the env's own degree-4 reconstruction it does not yet (docs/results.md;
+benchmarks/diagnose_pose_correction.py).
 """
 
 from __future__ import annotations
@@ -116,7 +118,8 @@ def test_innovation_statistic_is_the_mahalanobis_norm():
 
 def test_prior_turns_with_the_body_and_grows_linearly():
     """Between updates P ← G P Gᵀ (blockwise, G the estimate's step rotation) and σ grows by
-    c·Δθ̂ in standard deviation, c = drift_envelope(k) by default: checked against both rules
+    c·Δθ̂ in standard deviation up to ``correction_max_sigma`` (0.1 rad; × ρ̄ for σ_o),
+    c = drift_envelope(k) by default: checked against these rules
     applied here step by step (no update happens: coverage 1 is never reached).  Without the
     transport the anisotropic start P would stay in the world axes and fail; with growth in
     variance (the old random walk) σ would be √(Σ(cΔθ)²), far smaller."""
@@ -139,10 +142,51 @@ def test_prior_turns_with_the_body_and_grows_linearly():
         for blk, scale in ((slice(0, 3), 1.0), (slice(3, 6), radius)):
             Pb = G @ P[:, blk, blk] @ np.swapaxes(G, 1, 2)
             sd = np.sqrt(np.trace(Pb, axis1=1, axis2=2) / 3)
-            grow = (sd + c * scale * rolled) ** 2 - sd**2
+            grow = np.maximum(np.minimum(sd + c * scale * rolled, 0.1 * scale) ** 2 - sd**2, 0)
             P[:, blk, blk] = Pb + grow[:, None, None] * np.eye(3)
         P[:, :3, 3:] = G @ P[:, :3, 3:] @ np.swapaxes(G, 1, 2)
         P[:, 3:, :3] = np.swapaxes(P[:, :3, 3:], 1, 2)
         np.testing.assert_allclose(s.P, P, rtol=1e-10, atol=1e-18)
     assert s.corrections.sum() == 0
     assert drift_envelope(1) == pytest.approx(0.06) and drift_envelope(10) < 2e-4
+
+
+
+def test_correction_on_a_known_map_reduces_the_drift_against_the_true_pose():
+    """The 12.5/15/45 mm cigar at one reading per step (the integration drifts 3.8 %/rad median
+    there), Nano17 noise, 100 random-action steps, 8 seeded episodes run twice in one batch:
+    rows 0–7 corrected against the body's degree-12 fit in the estimate's frame
+    (:meth:`use_map`, σ = 1 mm ≥ 2.7× its residual at the truth, part A of the diagnosis),
+    rows 8–15 the same episodes (same seeds: same truth) with no map, so never updated.
+
+    Measured: the uncorrected end errors 0.13–0.50 rad (mean 0.35), the corrected mean 0.11
+    (0.19 with another seed set, against 0.45).  Asserted: the corrected mean and median below
+    half the uncorrected ones — an update disabled (ratio 1) or with its gain flipped fails.
+    """
+    n, steps = 8, 100
+    f6 = _placed_ellipsoid(CIGAR, np.eye(3), np.zeros(3), 6)
+    from rollrl.envs import RollingObject
+
+    cigar = RollingObject("cigar", "ellipsoids", Ellipsoid(CIGAR), CIGAR, f6, max(CIGAR), True)
+    core = _core(cigar, 2 * n, 1 / DT, steps, pose_correction=True)
+    rows = np.arange(2 * n)
+    core.seed(rows, rows % n)
+    core.reset(rows)
+    s, physics = core.sensing, core.physics
+    R0 = physics.rotation().copy()
+    np.testing.assert_allclose(R0[:n], R0[n:], atol=0)
+    shift = physics.position() - s.pose.o  # x_est = R0 x_body + (o0 − ô0)
+    s.use_map(np.arange(n), [_placed_ellipsoid(CIGAR, R0[b], shift[b], 12) for b in range(n)],
+              1e-3)
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, (n, 2))
+        core.step(np.concatenate([a, a]))
+    assert not physics.singular().any()
+    np.testing.assert_allclose(physics.rotation()[:n], physics.rotation()[n:], atol=1e-12)
+    err = rotation_angle_between(s.pose.R, physics.rotation() @ np.swapaxes(R0, 1, 2))
+    corrected, alone = err[:n], err[n:]
+    assert np.all(s.corrections[n:] == 0) and np.all(s.corrections[:n] > steps // 2)
+    assert alone.mean() > 0.1, alone  # the integration alone does drift here
+    assert corrected.mean() < 0.5 * alone.mean(), (corrected, alone)
+    assert np.median(corrected) < 0.5 * np.median(alone), (corrected, alone)

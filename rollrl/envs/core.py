@@ -120,6 +120,10 @@ class SensingConfig:
     contacts (at the predicted pose) were first covered at least this many steps ago, so the
     map there was built from samples of an earlier pass (a fresh region is extrapolation, and
     the last steps' samples carry the same drift as the pose)."""
+    correction_max_sigma: float = 0.1
+    """Largest σ_θ the prior grows to (rad; σ_o to this × ρ̄): the residual is linear in the
+    pose only within ~0.1 rad (the contacts' correspondence on the map), and a wider prior lets
+    a Gauss–Newton step leave that basin (measured: episodes ending 1–3 rad off without it)."""
     correction_trust: float = 2e-3
     """The correction's map takes a step's samples only while the pose is trusted to this,
     σ_θ·ρ̄ + σ_o ≤ it (m): samples located with a drifted pose would carry the drift into the
@@ -150,7 +154,7 @@ class SensingConfig:
             raise InvalidInputError(f"correction_revisit must be ≥ 1, got "
                                     f"{self.correction_revisit!r}")
         for name in ("correction_sigma", "correction_drift", "correction_gate",
-                     "correction_trust"):
+                     "correction_trust", "correction_max_sigma"):
             v = getattr(self, name)
             if v is None and name == "correction_drift":
                 continue
@@ -325,8 +329,9 @@ class _Sensing:
 
         The prior's error δ = (δθ, δo) is world-frame, so the step's rotation G turns it
         (P ← G P Gᵀ blockwise), and its standard deviation grows *linearly* with the angle
-        rolled (σ ← σ + c·Δθ: the integration's drift is systematic, not a random walk), with
-        c = ``correction_drift`` or the integration's drift envelope at k readings per step.
+        rolled (σ ← min(σ + c·Δθ, ``correction_max_sigma``): the integration's drift is
+        systematic, not a random walk), with c = ``correction_drift`` or the integration's drift
+        envelope at k readings per step.
         A row is corrected when its coverage and fit exist, and the body directions of both
         located contacts (at the predicted pose) are within the coverage radius of directions
         first covered ≥ ``correction_revisit`` steps ago; its measurement σ is the fit's own
@@ -345,7 +350,8 @@ class _Sensing:
         c_drift = drift_envelope(k) if cfg.correction_drift is None else cfg.correction_drift
         for blk, scale in ((slice(0, 3), 1.0), (slice(3, 6), radius)):
             sd = np.sqrt(np.trace(self.P[:, blk, blk], axis1=1, axis2=2) / 3.0)
-            grow = (sd + c_drift * scale * rolled) ** 2 - sd**2
+            cap = cfg.correction_max_sigma * scale
+            grow = np.maximum(np.minimum(sd + c_drift * scale * rolled, cap) ** 2 - sd**2, 0.0)
             self.P[:, blk, blk] += grow[:, None, None] * np.eye(3)
         rows = np.flatnonzero(valid & (self.known | (
             (self.coverage.fraction >= cfg.correction_coverage) & (self.anchor.count >= self.p))))
