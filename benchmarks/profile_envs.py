@@ -40,9 +40,10 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=128, help="sub-envs")
     parser.add_argument("--steps", type=int, default=30, help="profiled vector steps")
     parser.add_argument("--top", type=int, default=25, help="entries per table")
+    parser.add_argument("--objects", default="mixed", help="object_set (mixed, wide, ...)")
     args = parser.parse_args()
     n = args.envs
-    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0)
+    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0, object_set=args.objects)
     venv.reset()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (3 + 2 * args.steps, n, 2)).astype(np.float32)
@@ -59,7 +60,8 @@ def main() -> None:
     prof.disable()
     stats = pstats.Stats(prof)
     total = stats.total_tt
-    print(f"PlateRoll (sensing), {n} sub-envs, compiled kernels: {compiled.ENABLED}")
+    print(f"PlateRoll (sensing), {n} sub-envs, object_set {args.objects!r}, "
+          f"compiled kernels: {compiled.ENABLED}")
     print(f"step: {1e3 * plain:.2f} ms ({1e3 * total / args.steps:.2f} ms under the profiler); "
           f"{stats.total_calls / args.steps:,.0f} Python-level calls per step")
     for label, (suffix, name) in PARTS.items():

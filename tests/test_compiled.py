@@ -167,3 +167,119 @@ def test_env_rollout_matches_numpy(monkeypatch):
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(obs, obs_ref, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(rew, rew_ref, rtol=0, atol=1e-6)
+
+
+# -- the compiled CF4 step of Plates(ShapeBatch) and the per-row degree ---------------------------
+def _plates_pair(name: str, B: int, seed: int):
+    """Two Plates(ShapeBatch) of the same bodies with equal (cold) warm starts, and a state."""
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+    from rollrl.kinematics.plates import Plates
+
+    objs = object_set(name, "train").objects
+    rng = np.random.default_rng(seed)
+    assign = rng.integers(0, len(objs), B)
+    q = matrix_to_quat(random_rotations(B, rng))
+    x = Plates(ShapeBatch(objs, assign)).initial_state(q, np.zeros((B, 2)))
+    a, b = (Plates(ShapeBatch(objs, assign), min_gap_ratio=0.05) for _ in range(2))
+    return a, b, x, rng
+
+
+@pytest.mark.parametrize("name", ["mixed", "wide"])
+def test_plates_cf4_kernel_matches_numpy(monkeypatch, name):
+    """Doubling trials and plain steps in one compiled call against the numpy model.
+
+    ``wide`` mixes degrees 4 and 6 (per-row degree in one padded table).  Along 6 trials each
+    path keeps its own warm starts; they agree to the round-off of converged Newton iterates
+    (1e-12, far below the solve's 1e-7 rad, so a missed or extra query shows).
+    """
+    fast, ref, x, rng = _plates_pair(name, 48, 7)
+    x_ref = x.copy()
+    for k in range(6):
+        u = rng.uniform(-0.1, 0.1, (48, 2))
+        h = rng.uniform(0.002, 0.05, 48)
+        assert fast._compiled_cf4(x, u, h, k % 2 == 0) is not None  # the kernel served it
+        fast.surface.restore_slots(ref.surface.save_slots())  # undo: compare from equal slots
+        if k % 2 == 0:
+            ours = fast.doubling_step(x, u, h)
+            monkeypatch.setattr(compiled, "ENABLED", False)
+            theirs = ref.doubling_step(x_ref, u, h)
+            monkeypatch.setattr(compiled, "ENABLED", True)
+            np.testing.assert_allclose(ours[1], theirs[1], rtol=1e-9, atol=1e-16)
+            assert theirs[1].max() > 1e-9  # the estimate is not trivially zero
+            ours, theirs = ours[0], theirs[0]
+        else:
+            ours = fast.step(x, u, h[0], validate=False)
+            monkeypatch.setattr(compiled, "ENABLED", False)
+            theirs = ref.step(x_ref, u, h[0], validate=False)
+            monkeypatch.setattr(compiled, "ENABLED", True)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+        assert np.abs(ours - x).max() > 1e-4  # the state moved
+        x, x_ref = ours, theirs
+    np.testing.assert_array_equal(fast.surface._slot_ok, ref.surface._slot_ok)
+    np.testing.assert_allclose(fast.surface._slot_uv, ref.surface._slot_uv, rtol=0, atol=1e-10)
+
+
+def test_plates_cf4_kernel_gives_up_and_restores_the_warm_starts():
+    """A stage that breaks the singularity rule: the kernel hands back, the numpy path raises."""
+    from rollrl.errors import SingularConfigurationError
+    from rollrl.kinematics.plates import Plates
+
+    fast, _, x, rng = _plates_pair("mixed", 16, 8)
+    strict = Plates(fast.surface, min_gap_ratio=0.999)  # every contact axis is "singular"
+    before = strict.surface.save_slots()
+    u, h = rng.uniform(-0.1, 0.1, (16, 2)), np.full(16, 0.01)
+    assert strict._compiled_cf4(x, u, h, True) is None
+    for a, b in zip(strict.surface.save_slots(), before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(SingularConfigurationError):
+        strict.doubling_step(x, u, h)
+
+
+def test_mixed_degree_batch_is_served_by_the_kernel(monkeypatch):
+    """The wide set (degrees 4 and 6) goes through one compiled query, equal to the numpy one."""
+    objs = object_set("wide", "train").objects
+    rng = np.random.default_rng(9)
+    B = 96
+    assign = rng.integers(0, len(objs), B)
+    fast, ref = ShapeBatch(objs, assign), ShapeBatch(objs, assign)
+    assert {4, 6} <= set(fast._degree.tolist())
+    numpy_support = ShapeBatch._harmonic_support
+    served_by_numpy = []
+
+    def spy(self, *args):
+        served_by_numpy.append(compiled.ENABLED)
+        return numpy_support(self, *args)
+
+    monkeypatch.setattr(ShapeBatch, "_harmonic_support", spy)
+    n = rng.standard_normal((B, 3))
+    for _ in range(4):
+        n = n + 0.03 * rng.standard_normal((B, 3))
+        for q in (n, -n):
+            s = fast.support_point(q)
+            monkeypatch.setattr(compiled, "ENABLED", False)
+            s_ref = ref.support_point(q)
+            monkeypatch.setattr(compiled, "ENABLED", True)
+            np.testing.assert_allclose(s, s_ref, rtol=0, atol=1e-14)
+    assert served_by_numpy and not any(served_by_numpy)  # only the reference took that path
+    np.testing.assert_array_equal(fast._slot_ok, ref._slot_ok)
+    np.testing.assert_allclose(fast._slot_uv, ref._slot_uv, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs", [{"object_set": "wide"}, {"object_set": "mixed",
+                                                                "privileged": True},
+                                    {"object_set": "mixed", "step_tolerance": None}])
+def test_env_rollout_matches_numpy_on_every_physics_path(monkeypatch, kwargs):
+    """20 steps of PlateRoll: the doubling trials, the a-priori/fixed steps, mixed degrees."""
+    def rollout():
+        venv = make_vec_env("rollrl/PlateRoll-v0", 12, seed=5, **kwargs)
+        obs = [venv.reset()]
+        rng = np.random.default_rng(6)
+        for _ in range(20):
+            obs.append(venv.step(rng.uniform(-1, 1, (12, 2)).astype(np.float32))[0])
+        return np.array(obs), venv.core.physics.state()
+
+    obs, x = rollout()
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    obs_ref, x_ref = rollout()
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(obs, obs_ref, rtol=1e-5, atol=1e-7)

@@ -595,11 +595,16 @@ class ShapeBatch(Surface):
                 N = int(self._degree[i])
                 F = np.broadcast_to(self._F[N][i], (_GRID_UV.shape[0], n_coefficients(N)))
                 self._grid_pts[i] = _RowHarmonics(F, N).point(_GRID_UV)
-        # The compiled query serves batches whose harmonic bodies share one degree (all sets).
-        degrees = set(self._degree[~self._closed].tolist())
-        self._kernel_degree = degrees.pop() if len(degrees) == 1 else (0 if not degrees else None)
-        if self._kernel_degree == 0 and 0 not in self._F:
-            self._F[0] = np.zeros((len(self.objects), 1))
+        # The compiled query takes every harmonic body at its own degree from one table padded
+        # to the highest degree (zero coefficients above a body's own; its tables' first
+        # columns are the lower degrees').
+        N = max(self._degree[~self._closed].tolist(), default=0)
+        self._kernel_degree = N
+        self._kernel_F = np.stack([
+            np.zeros(n_coefficients(N)) if closed else _pad(o.coefficients, N)
+            for o, closed in zip(self.objects, self._closed, strict=True)
+        ])
+        self._kernel_deg = np.maximum(self._degree, 0)
         self.centrally_symmetric = bool(self._sym.all())
         self.name = f"ShapeBatch({len(self.objects)} objects)"
         a = np.asarray(assignment, dtype=np.int64).reshape(-1)
@@ -665,6 +670,31 @@ class ShapeBatch(Surface):
         self._failed[:] = False
         return out
 
+    def kernel_support(self) -> tuple:
+        """The arguments of the compiled support query after the directions.
+
+        (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, the seven slot arrays
+        (updated in place by the kernels), tol, max_iter, the eight :func:`compiled.tables`),
+        as :func:`rollrl.geometry.compiled.batch_support` and the compiled plates step
+        (:mod:`rollrl.kinematics.plates`) take them.
+        """
+        return (self.assignment, self._closed, self._axes, self._sym, self._kernel_F,
+                self._kernel_deg, self._grid_pts, _GRID_UV, *self._slots(), _SOLVE_TOL,
+                _FAST_MAX_ITER, *compiled.tables(self._kernel_degree))
+
+    def _slots(self) -> tuple[np.ndarray, ...]:
+        return (self._slot_n, self._slot_s, self._slot_uv, self._slot_ok, self._slot_xy,
+                self._slot_inv, self._slot_pred)
+
+    def save_slots(self) -> tuple[np.ndarray, ...]:
+        """A copy of every row's warm starts, for :meth:`restore_slots`."""
+        return tuple(a.copy() for a in self._slots())
+
+    def restore_slots(self, saved: tuple[np.ndarray, ...]) -> None:
+        """Put back the warm starts of :meth:`save_slots` (in place: kernels hold the arrays)."""
+        for a, b in zip(self._slots(), saved, strict=True):
+            a[...] = b
+
     # -- Surface ----------------------------------------------------------------------------------
     def jet(self, uv):
         """Chart jet at uv [B, 2] of each row's ρ (harmonic rows only; see the class doc)."""
@@ -684,7 +714,7 @@ class ShapeBatch(Surface):
                 f"ShapeBatch holds {self.size} bodies: support queries must be [{self.size}, 3], "
                 f"got {n.shape}"
             )
-        if compiled.ENABLED and self._kernel_degree is not None:
+        if compiled.ENABLED:
             return self._compiled_support(n)
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)
         obj = self.assignment
@@ -704,20 +734,16 @@ class ShapeBatch(Surface):
         The same bookkeeping and solve as the numpy path (closed forms, slots, predictor, fast
         solve); the rows the fast solve gives up on go to :meth:`_generic` here, as there.
         """
-        N = self._kernel_degree
-        F = self._F[N]
         B = self.size
         s, n_unit = np.empty((B, 3)), np.empty((B, 3))
         bad, uv0, slot = np.empty(B, dtype=np.int64), np.empty((B, 2)), np.empty(B, np.int64)
         j = compiled.batch_support(
-            np.ascontiguousarray(n), self.assignment, self._closed, self._axes, self._sym, F,
-            self._grid_pts, _GRID_UV, self._slot_n, self._slot_s, self._slot_uv, self._slot_ok,
-            self._slot_xy, self._slot_inv, self._slot_pred, _SOLVE_TOL, _FAST_MAX_ITER,
-            *compiled.tables(N), s, n_unit, bad, uv0, slot,
+            np.ascontiguousarray(n), *self.kernel_support(), s, n_unit, bad, uv0, slot,
         )
         if j:
             bad, uv0, slot = bad[:j], uv0[:j], slot[:j]
-            surf = _RowHarmonics(F[self.assignment[bad]], N)
+            # Each row at its own degree (the padded table's higher columns are zero).
+            surf = _RowHarmonics(self._kernel_F[self.assignment[bad]], self._kernel_degree)
             uv = self._generic(surf, bad, n_unit[bad], uv0)
             pts = surf.point(uv)
             s[bad] = pts

@@ -91,9 +91,13 @@ def tables(degree: int) -> tuple[np.ndarray, ...]:
 
 # -- one point ------------------------------------------------------------------------------------
 @_njit_inline
-def _point_jet(f, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, out):
-    """Jet of c = ρ d at (u, v) for coefficients f [p] into out [6, 3] (scratch P*, cm, sm)."""
-    N = diag.shape[0] - 1
+def _point_jet(f, N, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, out):
+    """Jet of c = ρ d at (u, v) for the degree-N coefficients f [≥ (N + 1)²] into out [6, 3].
+
+    The tables (and the scratch P*, cm, sm) may be those of any degree ≥ N: their entries
+    depend on (l, m) only, and the columns are ordered by degree, so the first (N + 1)² of a
+    higher degree's are degree N's.
+    """
     sv = math.sin(v)
     cv = math.cos(v)
     for i in range(N + 1):  # P̄_l^m = 0 for m > l (the ladder reads P̄_l^{l+1}); the
@@ -134,7 +138,7 @@ def _point_jet(f, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, o
     r_uv = 0.0
     r_vv = 0.0
     root2 = math.sqrt(2.0)
-    for k in range(lk.shape[0]):
+    for k in range((N + 1) * (N + 1)):
         ll = lk[k]
         mm = mk[k]
         am = abs(mm)
@@ -291,7 +295,7 @@ def row_jets(F, rows, uv, lk, mk, diag, sub, a, b, up, down):
     cm = np.empty(N + 1)
     sm = np.empty(N + 1)
     for i in range(k):
-        _point_jet(F[rows[i]], uv[i, 0], uv[i, 1], lk, mk, diag, sub, a, b, up, down,
+        _point_jet(F[rows[i]], N, uv[i, 0], uv[i, 1], lk, mk, diag, sub, a, b, up, down,
                    P0, P1, P2, cm, sm, out[i])
     return out
 
@@ -334,6 +338,97 @@ def gauss_steps(uv, xy, inv, normal, n):
     return out
 
 
+
+# -- one support solve ----------------------------------------------------------------------------
+@_njit
+def work_arrays(N):
+    """Scratch of the support solves of degree ≤ N (one set per kernel call, reused per row)."""
+    return (np.empty((N + 1, N + 1)), np.empty((N + 1, N + 1)), np.empty((N + 1, N + 1)),
+            np.empty(N + 1), np.empty(N + 1), np.empty((6, 3)), np.empty((6, 3)),
+            np.empty((3, 3)), np.empty((3, 3)), np.empty((2, 2)), np.empty((2, 2)),
+            np.empty((2, 2)), np.empty((2, 2)), np.empty(2), np.empty(2), np.empty((2, 2)),
+            np.empty((2, 3)), np.empty(2), np.empty(2), np.empty(3), np.empty(3))
+
+
+@_njit_inline
+def _solve_row(f, N, ni, u, v, tol, max_iter, tab, work, uv_out, point, xy_out, inv_out):
+    """Damped Gauss-map Newton for one support point (the row of :func:`fast_support`).
+
+    f: degree-N coefficients; ni: the unit direction [3]; (u, v): the warm start; tab: the
+    :func:`tables` (of a degree ≥ N) as a tuple; work: :func:`work_arrays`.  Writes the last α
+    into uv_out [2] and, when converged, c(α) into point [3], the Gauss frame's x, y as rows
+    into xy_out [2, 3] and (K M)⁻¹ into inv_out [2, 2].
+
+    Returns:
+        Whether the iterate converged (θ < tol) without meeting a pole, a non-positive det K M
+        or a singular chart.
+    """
+    lk, mk, diag, sub, a, b, up, down = tab
+    (P0, P1, P2, cm, sm, jet, jet_t, frame, frame_t, M, M_t, K, K_t, T, T_t, inv, xy, full,
+     trial, d0, d1) = work
+    uv_out[0], uv_out[1] = u, v
+    _point_jet(f, N, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, jet)
+    if not _point_geometry(jet, frame, M, K, T):
+        return False
+    err = _angle(frame, ni)
+    converged = False
+    alive = True
+    for _ in range(max_iter):
+        det = _inverse_km(K, M, inv)
+        if err < tol:
+            converged = True
+            break
+        if not det > 0:
+            alive = False
+            break
+        for j in range(3):
+            xy[0, j] = frame[j, 0]
+            xy[1, j] = frame[j, 1]
+        _gauss_step(u, v, xy, inv, err, ni, full)
+        trial[0], trial[1] = full[0], full[1]
+        _point_jet(f, N, trial[0], trial[1], lk, mk, diag, sub, a, b, up, down,
+                   P0, P1, P2, cm, sm, jet_t)
+        regular = _point_geometry(jet_t, frame_t, M_t, K_t, T_t)
+        err_t = _angle(frame_t, ni) if regular else np.nan
+        step = 1.0
+        for _h in range(8):  # halve while the angle does not drop
+            if not err_t >= err:
+                break
+            step *= 0.5
+            _direction(u, v, d0)
+            _direction(full[0], full[1], d1)
+            e0 = d0[0] + step * (d1[0] - d0[0])
+            e1 = d0[1] + step * (d1[1] - d0[1])
+            e2 = d0[2] + step * (d1[2] - d0[2])
+            trial[0] = math.atan2(e1, e0)
+            trial[1] = math.atan2(e2, math.hypot(e0, e1))
+            _point_jet(f, N, trial[0], trial[1], lk, mk, diag, sub, a, b, up, down,
+                       P0, P1, P2, cm, sm, jet_t)
+            regular = _point_geometry(jet_t, frame_t, M_t, K_t, T_t)
+            err_t = _angle(frame_t, ni) if regular else np.nan
+        u, v = trial[0], trial[1]
+        uv_out[0], uv_out[1] = u, v
+        if not (err_t < err) or abs(math.cos(v)) < _POLE_MARGIN:
+            alive = False
+            break
+        jet[:] = jet_t
+        frame[:] = frame_t
+        M[:] = M_t
+        K[:] = K_t
+        T[:] = T_t
+        err = err_t
+    if alive and not converged:  # after the last iteration
+        _inverse_km(K, M, inv)
+        converged = err < tol
+    if converged:
+        for j in range(3):
+            point[j] = jet[0, j]
+            xy_out[0, j] = frame[j, 0]
+            xy_out[1, j] = frame[j, 1]
+        inv_out[:] = inv
+    return converged
+
+
 @_njit
 def fast_support(F, rows, n, uv0, tol, max_iter, lk, mk, diag, sub, a, b, up, down):
     """Active-set Gauss-map Newton for support points, row by row (objects._fast_support).
@@ -353,95 +448,129 @@ def fast_support(F, rows, n, uv0, tol, max_iter, lk, mk, diag, sub, a, b, up, do
     points = np.zeros((k, 3))
     xy_out = np.zeros((k, 2, 3))
     inv_out = np.zeros((k, 2, 2))
-    # Work arrays, allocated once per batch.
-    P0, P1, P2 = np.empty((N + 1, N + 1)), np.empty((N + 1, N + 1)), np.empty((N + 1, N + 1))
-    cm, sm = np.empty(N + 1), np.empty(N + 1)
-    jet, jet_t = np.empty((6, 3)), np.empty((6, 3))
-    frame, frame_t = np.empty((3, 3)), np.empty((3, 3))
-    M, M_t, K, K_t = np.empty((2, 2)), np.empty((2, 2)), np.empty((2, 2)), np.empty((2, 2))
-    T, T_t, inv, xy = np.empty(2), np.empty(2), np.empty((2, 2)), np.empty((2, 3))
-    full, trial, d0, d1 = np.empty(2), np.empty(2), np.empty(3), np.empty(3)
+    tab = (lk, mk, diag, sub, a, b, up, down)
+    work = work_arrays(N)
     for i in range(k):
-        f = F[rows[i]]
-        ni = n[i]
-        u, v = uv0[i, 0], uv0[i, 1]
-        uv_out[i, 0], uv_out[i, 1] = u, v
-        _point_jet(f, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, jet)
-        if not _point_geometry(jet, frame, M, K, T):
-            continue
-        err = _angle(frame, ni)
-        converged = False
-        alive = True
-        for _ in range(max_iter):
-            det = _inverse_km(K, M, inv)
-            if err < tol:
-                converged = True
-                break
-            if not det > 0:
-                alive = False
-                break
-            for j in range(3):
-                xy[0, j] = frame[j, 0]
-                xy[1, j] = frame[j, 1]
-            _gauss_step(u, v, xy, inv, err, ni, full)
-            trial[0], trial[1] = full[0], full[1]
-            _point_jet(f, trial[0], trial[1], lk, mk, diag, sub, a, b, up, down,
-                       P0, P1, P2, cm, sm, jet_t)
-            regular = _point_geometry(jet_t, frame_t, M_t, K_t, T_t)
-            err_t = _angle(frame_t, ni) if regular else np.nan
-            step = 1.0
-            for _h in range(8):  # halve while the angle does not drop
-                if not err_t >= err:
-                    break
-                step *= 0.5
-                _direction(u, v, d0)
-                _direction(full[0], full[1], d1)
-                e0 = d0[0] + step * (d1[0] - d0[0])
-                e1 = d0[1] + step * (d1[1] - d0[1])
-                e2 = d0[2] + step * (d1[2] - d0[2])
-                trial[0] = math.atan2(e1, e0)
-                trial[1] = math.atan2(e2, math.hypot(e0, e1))
-                _point_jet(f, trial[0], trial[1], lk, mk, diag, sub, a, b, up, down,
-                           P0, P1, P2, cm, sm, jet_t)
-                regular = _point_geometry(jet_t, frame_t, M_t, K_t, T_t)
-                err_t = _angle(frame_t, ni) if regular else np.nan
-            u, v = trial[0], trial[1]
-            uv_out[i, 0], uv_out[i, 1] = u, v
-            if not (err_t < err) or abs(math.cos(v)) < _POLE_MARGIN:
-                alive = False
-                break
-            jet[:] = jet_t
-            frame[:] = frame_t
-            M[:] = M_t
-            K[:] = K_t
-            T[:] = T_t
-            err = err_t
-        if alive and not converged:  # after the last iteration
-            _inverse_km(K, M, inv)
-            converged = err < tol
-        if converged:
-            ok[i] = True
-            for j in range(3):
-                points[i, j] = jet[0, j]
-                xy_out[i, 0, j] = frame[j, 0]
-                xy_out[i, 1, j] = frame[j, 1]
-            inv_out[i] = inv
+        ok[i] = _solve_row(F[rows[i]], N, n[i], uv0[i, 0], uv0[i, 1], tol, max_iter, tab, work,
+                           uv_out[i], points[i], xy_out[i], inv_out[i])
     return uv_out, ok, points, xy_out, inv_out
 
 
+# -- the support query of a ShapeBatch ------------------------------------------------------------
+@_njit_inline
+def support_row(r, x0, x1, x2, batch, tol, max_iter, tab, work, scratch, s_out, n_out, uv0):
+    """Support point of row r of a ShapeBatch for the direction (x0, x1, x2) (not unit).
+
+    ``batch`` is the tuple (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv,
+    slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred) of
+    :func:`batch_support` (the slots updated in place); scratch: (n [3], α [2], point [3],
+    x-y [2, 3], (K M)⁻¹ [2, 2], α step [2], frame [3, 3]).  Writes the unit direction into
+    n_out [3] and the point into s_out [3].
+
+    Returns:
+        −1 when answered, else the slot (0 or 1) of a row left to the generic solve, whose warm
+        start is then in uv0 [2] (s_out and the slots not written).
+    """
+    (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s, slot_uv,
+     slot_ok, slot_xy, slot_inv, slot_pred) = batch
+    ni, uv, pt, xy, inv, step_uv, frame = scratch
+    norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
+    n_out[0], n_out[1], n_out[2] = x0, x1, x2
+    obj = assignment[r]
+    if closed[obj]:
+        a0 = axes[obj, 0] ** 2 * x0
+        a1 = axes[obj, 1] ** 2 * x1
+        a2 = axes[obj, 2] ** 2 * x2
+        h = math.sqrt(x0 * a0 + x1 * a1 + x2 * a2)
+        s_out[0], s_out[1], s_out[2] = a0 / h, a1 / h, a2 / h
+        return -1
+    score0 = -2.0
+    score1 = -2.0
+    if slot_ok[r, 0]:
+        score0 = slot_n[r, 0, 0] * x0 + slot_n[r, 0, 1] * x1 + slot_n[r, 0, 2] * x2
+    if slot_ok[r, 1]:
+        score1 = slot_n[r, 1, 0] * x0 + slot_n[r, 1, 1] * x1 + slot_n[r, 1, 2] * x2
+    best = 1 if score1 > score0 else 0
+    warm = max(score0, score1) > 0.5
+    if warm:
+        slot = best
+    elif not slot_ok[r, 0]:
+        slot = 0
+    elif not slot_ok[r, 1]:
+        slot = 1
+    else:
+        slot = best
+    if warm and slot_n[r, best, 0] == x0 and slot_n[r, best, 1] == x1 \
+            and slot_n[r, best, 2] == x2:
+        for j in range(3):
+            s_out[j] = slot_s[r, best, j]
+        return -1
+    if sym[obj]:
+        for j in range(2):
+            if slot_ok[r, j] and slot_n[r, j, 0] == -x0 and slot_n[r, j, 1] == -x1 \
+                    and slot_n[r, j, 2] == -x2:
+                for i in range(3):
+                    s_out[i] = -slot_s[r, j, i]
+                return -1
+    ni[0], ni[1], ni[2] = x0, x1, x2
+    if warm:
+        u0, v0 = slot_uv[r, best, 0], slot_uv[r, best, 1]
+        if slot_pred[r, best]:  # predictor: a Newton step from the slot's stored geometry
+            for j in range(3):
+                frame[j, 2] = slot_n[r, best, j]
+            err = _angle(frame, ni)
+            _gauss_step(u0, v0, slot_xy[r, best], slot_inv[r, best], err, ni, step_uv)
+            u0, v0 = step_uv[0], step_uv[1]
+    else:  # cold: the grid point of largest ⟨c, n⟩
+        g_best = 0
+        d_best = -np.inf
+        for g in range(grid_uv.shape[0]):
+            dot = grid_pts[obj, g, 0] * x0 + grid_pts[obj, g, 1] * x1 + grid_pts[obj, g, 2] * x2
+            if dot > d_best:
+                d_best = dot
+                g_best = g
+        u0, v0 = grid_uv[g_best, 0], grid_uv[g_best, 1]
+    xy[:] = 0.0
+    inv[:] = 0.0
+    if not _solve_row(F[obj], degree[obj], ni, u0, v0, tol, max_iter, tab, work, uv, pt, xy,
+                      inv):
+        uv0[0], uv0[1] = u0, v0
+        return slot
+    for j in range(3):
+        s_out[j] = pt[j]
+        slot_n[r, slot, j] = ni[j]
+        slot_s[r, slot, j] = pt[j]
+    slot_uv[r, slot, 0], slot_uv[r, slot, 1] = uv[0], uv[1]
+    slot_ok[r, slot] = True
+    slot_xy[r, slot] = xy
+    slot_inv[r, slot] = inv
+    slot_pred[r, slot] = True
+    return -1
+
+
 @_njit
-def batch_support(n_raw, assignment, closed, axes, sym, F, grid_pts, grid_uv, slot_n, slot_s,
-                  slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol, max_iter,
+def support_scratch():
+    """The scratch tuple of :func:`support_row`."""
+    return (np.empty(3), np.empty(2), np.empty(3), np.empty((2, 3)), np.empty((2, 2)),
+            np.empty(2), np.empty((3, 3)))
+
+
+@_njit
+def batch_support(n_raw, assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n,
+                  slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol, max_iter,
                   lk, mk, diag, sub, a, b, up, down, s_all, n_all, bad_rows, bad_uv, bad_slot):
-    """The whole support query of a ShapeBatch with one harmonic degree (objects.ShapeBatch).
+    """The whole support query of a ShapeBatch (objects.ShapeBatch), row by row.
 
     Row b of n_raw [B, 3] belongs to object assignment[b]: closed-form rows (``closed``: the
     ellipsoid a² n / √(n·a² n) with semi-axes ``axes``), else the warm-started harmonic solve
-    with the two slots per row (n, s, α, ok, x-y frame, (K M)⁻¹, predictor flag; updated in
-    place), exactly the bookkeeping of ``ShapeBatch._harmonic_support``: a stored direction
-    returns its point, a centrally symmetric row answers −n from n's slot, a slot within 60° is
-    the warm start (with one predictor Newton step from its stored geometry), otherwise the best
-    point of the cold-start grid (grid_pts [n_obj, G, 3] at grid_uv [G, 2]).
+    of degree ``degree[object]`` (F [n_obj, p] padded to the tables' degree) with the two slots
+    per row (n, s, α, ok, x-y frame, (K M)⁻¹, predictor flag; updated in place), exactly the
+    bookkeeping of ``ShapeBatch._harmonic_support``: a stored direction returns its point, a
+    centrally symmetric row answers −n from n's slot, a slot within 60° is the warm start (with
+    one predictor Newton step from its stored geometry), otherwise the best point of the
+    cold-start grid (grid_pts [n_obj, G, 3] at grid_uv [G, 2]).  Rows are independent (each
+    reads and writes its own slots only), so row-by-row order gives the batched path's result.
 
     Outputs (written in place, so that no array is boxed per call): s_all [B, 3] the support
     points, n_all [B, 3] the unit directions, and for the rows left to the generic solve, in
@@ -451,104 +580,17 @@ def batch_support(n_raw, assignment, closed, axes, sym, F, grid_pts, grid_uv, sl
     Returns:
         j, the number of rows left to the generic solve.
     """
-    B = n_raw.shape[0]
-    # Pass 1: answers without a solve; the rows to solve with their starts.
-    m = 0
-    solve_row = np.empty(B, dtype=np.int64)
-    solve_obj = np.empty(B, dtype=np.int64)
-    solve_slot = np.empty(B, dtype=np.int64)
-    solve_n = np.empty((B, 3))
-    solve_uv0 = np.empty((B, 2))
-    step_uv = np.empty(2)
-    frame = np.empty((3, 3))
-    for r in range(B):
-        x0, x1, x2 = n_raw[r, 0], n_raw[r, 1], n_raw[r, 2]
-        norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-        x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
-        n_all[r, 0], n_all[r, 1], n_all[r, 2] = x0, x1, x2
-        obj = assignment[r]
-        if closed[obj]:
-            a0 = axes[obj, 0] ** 2 * x0
-            a1 = axes[obj, 1] ** 2 * x1
-            a2 = axes[obj, 2] ** 2 * x2
-            h = math.sqrt(x0 * a0 + x1 * a1 + x2 * a2)
-            s_all[r, 0], s_all[r, 1], s_all[r, 2] = a0 / h, a1 / h, a2 / h
-            continue
-        score0 = -2.0
-        score1 = -2.0
-        if slot_ok[r, 0]:
-            score0 = slot_n[r, 0, 0] * x0 + slot_n[r, 0, 1] * x1 + slot_n[r, 0, 2] * x2
-        if slot_ok[r, 1]:
-            score1 = slot_n[r, 1, 0] * x0 + slot_n[r, 1, 1] * x1 + slot_n[r, 1, 2] * x2
-        best = 1 if score1 > score0 else 0
-        warm = max(score0, score1) > 0.5
-        if warm:
-            slot = best
-        elif not slot_ok[r, 0]:
-            slot = 0
-        elif not slot_ok[r, 1]:
-            slot = 1
-        else:
-            slot = best
-        if warm and slot_n[r, best, 0] == x0 and slot_n[r, best, 1] == x1 \
-                and slot_n[r, best, 2] == x2:
-            for j in range(3):
-                s_all[r, j] = slot_s[r, best, j]
-            continue
-        if sym[obj]:
-            hit = -1
-            for j in range(2):
-                if slot_ok[r, j] and slot_n[r, j, 0] == -x0 and slot_n[r, j, 1] == -x1 \
-                        and slot_n[r, j, 2] == -x2:
-                    hit = j
-                    break
-            if hit >= 0:
-                for j in range(3):
-                    s_all[r, j] = -slot_s[r, hit, j]
-                continue
-        ni = solve_n[m]
-        ni[0], ni[1], ni[2] = x0, x1, x2
-        if warm:
-            u0, v0 = slot_uv[r, best, 0], slot_uv[r, best, 1]
-            if slot_pred[r, best]:  # predictor: a Newton step from the slot's stored geometry
-                for j in range(3):
-                    frame[j, 2] = slot_n[r, best, j]
-                err = _angle(frame, ni)
-                _gauss_step(u0, v0, slot_xy[r, best], slot_inv[r, best], err, ni, step_uv)
-                u0, v0 = step_uv[0], step_uv[1]
-        else:  # cold: the grid point of largest ⟨c, n⟩
-            g_best = 0
-            d_best = -np.inf
-            for g in range(grid_uv.shape[0]):
-                dot = grid_pts[obj, g, 0] * x0 + grid_pts[obj, g, 1] * x1 \
-                    + grid_pts[obj, g, 2] * x2
-                if dot > d_best:
-                    d_best = dot
-                    g_best = g
-            u0, v0 = grid_uv[g_best, 0], grid_uv[g_best, 1]
-        solve_row[m], solve_obj[m], solve_slot[m] = r, obj, slot
-        solve_uv0[m, 0], solve_uv0[m, 1] = u0, v0
-        m += 1
-    # Pass 2: the fast solves, one batch.
-    uv, ok, pts, xy, inv = fast_support(F, solve_obj[:m], solve_n[:m], solve_uv0[:m], tol,
-                                        max_iter, lk, mk, diag, sub, a, b, up, down)
-    # Pass 3: store the solutions; list the rows left to the generic solve.
+    batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
+             slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
+    tab = (lk, mk, diag, sub, a, b, up, down)
+    work = work_arrays(diag.shape[0] - 1)
+    scratch = support_scratch()
     n_bad = 0
-    for i in range(m):
-        r, slot = solve_row[i], solve_slot[i]
-        if not ok[i]:
+    for r in range(n_raw.shape[0]):
+        slot = support_row(r, n_raw[r, 0], n_raw[r, 1], n_raw[r, 2], batch, tol, max_iter, tab,
+                            work, scratch, s_all[r], n_all[r], bad_uv[n_bad])
+        if slot >= 0:
             bad_rows[n_bad] = r
-            bad_uv[n_bad, 0], bad_uv[n_bad, 1] = solve_uv0[i, 0], solve_uv0[i, 1]
             bad_slot[n_bad] = slot
             n_bad += 1
-            continue
-        for j in range(3):
-            s_all[r, j] = pts[i, j]
-            slot_n[r, slot, j] = solve_n[i, j]
-            slot_s[r, slot, j] = pts[i, j]
-        slot_uv[r, slot, 0], slot_uv[r, slot, 1] = uv[i, 0], uv[i, 1]
-        slot_ok[r, slot] = True
-        slot_xy[r, slot] = xy[i]
-        slot_inv[r, slot] = inv[i]
-        slot_pred[r, slot] = True
     return n_bad

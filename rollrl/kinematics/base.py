@@ -238,11 +238,15 @@ class DriftlessSystem(ABC):
         if tolerance is not None:
             x = self.step_controlled(x, u, dt, tolerance, int(substeps))[0]
         else:
-            h = dt / substeps
-            for _ in range(substeps):
-                x = self._cf4(x, lambda y: self.velocity(y, u), h)
+            x = self._fixed_steps(x, u, dt / substeps, substeps)
         if validate and not np.all(np.isfinite(x)):
             raise SingularConfigurationError(f"{type(self).__name__}: state became non-finite")
+        return x
+
+    def _fixed_steps(self, x: np.ndarray, u: np.ndarray, h, substeps: int) -> np.ndarray:
+        """``substeps`` CF4 steps of h (a float or per row [B]) under u; x [B, state_dim]."""
+        for _ in range(substeps):
+            x = self._cf4(x, lambda y: self.velocity(y, u), h)
         return x
 
     def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:

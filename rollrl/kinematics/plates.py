@@ -24,10 +24,14 @@ p_top = (x, y, g) (3; g its height = the gap), the lower plate's offset p_bot = 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rollrl._validation import positive
 from rollrl.errors import InvalidInputError, SingularConfigurationError
+from rollrl.geometry import compiled
+from rollrl.geometry.compiled import _njit, _njit_inline, support_row, support_scratch, work_arrays
 from rollrl.geometry.so3 import cross, quat_to_matrix
 from rollrl.geometry.surface import Surface
 from rollrl.kinematics.base import DriftlessSystem
@@ -159,6 +163,49 @@ class Plates(DriftlessSystem):
         us = np.tile(np.eye(m), (B, 1))
         return self.velocity(xs, us).reshape(B, m, self.tangent_dim)
 
+    # -- the compiled CF4 step (a ShapeBatch surface) --
+    def _compiled_cf4(self, x, u, h, doubling: bool):
+        """CF4 steps of every row in one compiled call (:func:`_plates_cf4`), or None.
+
+        None where the kernel does not apply (``compiled.ENABLED`` off, a surface without
+        ``kernel_support``, a moving lower plate) or gave up on a row (a support solve left to
+        the generic one, the singularity rule broken at a stage): the slots are then restored,
+        and the caller's numpy path repeats the call with the same queries.
+
+        Returns:
+            (out [B, 17], coarse [B, 17] or None): one step of h, or with ``doubling`` two
+            steps of h/2 and one of h.
+        """
+        kernel = getattr(self.surface, "kernel_support", None)
+        if not compiled.ENABLED or kernel is None or self.moving_lower:
+            return None
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        B = x.shape[0]
+        u = np.ascontiguousarray(np.broadcast_to(u, (B, 2)), dtype=np.float64)
+        h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=np.float64), (B,)))
+        saved = self.surface.save_slots()
+        out = np.empty_like(x)
+        coarse = np.empty_like(x) if doubling else out
+        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse):
+            self.surface.restore_slots(saved)
+            return None
+        return out, (coarse if doubling else None)
+
+    def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`DriftlessSystem.doubling_step`, compiled on a ShapeBatch (same queries)."""
+        res = self._compiled_cf4(x, u, h, True)
+        if res is None:
+            return super().doubling_step(x, u, h)
+        fine, coarse = res
+        return fine, self.doubling_error(fine, coarse)
+
+    def _fixed_steps(self, x: np.ndarray, u: np.ndarray, h: float, substeps: int) -> np.ndarray:
+        """``substeps`` CF4 steps of h, each compiled on a ShapeBatch where it applies."""
+        for _ in range(substeps):
+            res = self._compiled_cf4(x, u, h, False)
+            x = super()._fixed_steps(x, u, h, 1) if res is None else res[0]
+        return x
+
 
 class PlateBall(DriftlessSystem):
     """The plate–ball system: a sphere of radius r between the plates, in closed form.
@@ -218,3 +265,164 @@ class PlateBall(DriftlessSystem):
         o = np.concatenate([xy, np.full((B, 1), r)], axis=1)
         p_top = np.concatenate([xy, np.full((B, 1), 2 * r)], axis=1)
         return self.pack(R, np.concatenate([o, p_top, xy], axis=1))
+
+
+# -- the compiled CF4 step of Plates(ShapeBatch) --------------------------------------------------
+@_njit
+def _exp_retract(x, xi, out, E):
+    """The group action ξ·x of one tangent [11] on one state [17] into out (E: [3, 3] scratch).
+
+    Rodrigues' formula as :func:`~rollrl.geometry.so3.exp_so3` (the same Taylor branch below
+    θ = 1e-4 and the same order of terms: I + a W + b W², W² as a matrix product).
+    """
+    w0, w1, w2 = xi[0], xi[1], xi[2]
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = math.sqrt(th2)
+    if th < 1e-4:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / (th * th)
+    W = ((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))
+    for i in range(3):
+        for j in range(3):
+            ww = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
+            E[i, j] = ((1.0 if i == j else 0.0) + a * W[i][j]) + b * ww
+    for i in range(3):
+        for j in range(3):
+            out[3 * i + j] = E[i, 0] * x[j] + E[i, 1] * x[3 + j] + E[i, 2] * x[6 + j]
+    for i in range(8):
+        out[9 + i] = x[9 + i] + xi[3 + i]
+
+
+@_njit_inline
+def _plates_velocity(r, x, v0, v1, ratio, batch, tol, max_iter, tab, work, scratch, buf, out):
+    """Tangent velocity [11] of row r's state x [17] under (v_x, v_y) (:meth:`Plates.velocity`).
+
+    buf [4, 3]: scratch.  Returns 0, or 1 when a support solve is left to the generic one, 2
+    when the contact axis breaks the singularity rule (the numpy path raises there).
+    """
+    s_top, s_bot, n_unit, uv0 = buf[0], buf[1], buf[2], buf[3]
+    for side in range(2):  # n = Rᵀe_z, then −n (one call site: the solve is inlined once)
+        sign = 1.0 - 2.0 * side
+        s = s_top if side == 0 else s_bot
+        if support_row(r, sign * x[6], sign * x[7], sign * x[8], batch, tol, max_iter, tab,
+                       work, scratch, s, n_unit, uv0) >= 0:
+            return 1
+    o0, o1, o2 = x[9], x[10], x[11]
+    t0 = o0 + (x[0] * s_top[0] + x[1] * s_top[1] + x[2] * s_top[2])
+    t1 = o1 + (x[3] * s_top[0] + x[4] * s_top[1] + x[5] * s_top[2])
+    t2 = o2 + (x[6] * s_top[0] + x[7] * s_top[1] + x[8] * s_top[2])
+    c0 = o0 + (x[0] * s_bot[0] + x[1] * s_bot[1] + x[2] * s_bot[2])
+    c1 = o1 + (x[3] * s_bot[0] + x[4] * s_bot[1] + x[5] * s_bot[2])
+    c2 = o2 + (x[6] * s_bot[0] + x[7] * s_bot[1] + x[8] * s_bot[2])
+    d0, d1, d2 = t0 - c0, t1 - c1, t2 - c2
+    dn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if d2 < ratio * dn:
+        return 2
+    gdot = -(d0 * v0 + d1 * v1) / d2
+    dd = dn * dn
+    w0 = (d1 * gdot - d2 * v1) / dd
+    w1 = (d2 * v0 - d0 * gdot) / dd
+    w2 = (d0 * v1 - d1 * v0) / dd
+    e0, e1, e2 = o0 - c0, o1 - c1, o2 - c2
+    out[0], out[1], out[2] = w0, w1, w2
+    out[3] = 0.0 + (w1 * e2 - w2 * e1)
+    out[4] = 0.0 + (w2 * e0 - w0 * e2)
+    out[5] = 0.0 + (w0 * e1 - w1 * e0)
+    out[6], out[7], out[8] = v0, v1, gdot
+    out[9], out[10] = 0.0, 0.0
+    return 0
+
+
+@_njit_inline
+def _cf4_stage(j, h, fv, base, st, E, xi, query, out):
+    """Stage j of one CF4 step of h from ``base`` [17] (:meth:`DriftlessSystem._cf4`).
+
+    fv [11] is the velocity at the last query (j = 0: at base).  Stages 0–2 write the next
+    state to evaluate into query [17] (Y2, Y3, Y4); stage 3 writes the step's result into out.
+    st [8, 17]: the step's F1..F4 (first 11 entries of rows 0–3) and Y2 (row 4), X (row 5).
+    """
+    F1, F2, F3, F4, Y2, X = st[0, :11], st[1, :11], st[2, :11], st[3, :11], st[4], st[5]
+    if j == 0:
+        for i in range(11):
+            F1[i] = h * fv[i]
+            xi[i] = 0.5 * F1[i]
+        _exp_retract(base, xi, Y2, E)
+        query[:] = Y2
+    elif j == 1:
+        for i in range(11):
+            F2[i] = h * fv[i]
+            xi[i] = 0.5 * F2[i]
+        _exp_retract(base, xi, query, E)
+    elif j == 2:
+        for i in range(11):
+            F3[i] = h * fv[i]
+            xi[i] = F3[i] - 0.5 * F1[i]
+        _exp_retract(Y2, xi, query, E)
+    else:
+        for i in range(11):
+            F4[i] = h * fv[i]
+            xi[i] = (3.0 * F1[i] + 2.0 * F2[i] + 2.0 * F3[i] - F4[i]) / 12.0
+        _exp_retract(base, xi, X, E)
+        for i in range(11):
+            xi[i] = (-F1[i] + 2.0 * F2[i] + 2.0 * F3[i] + 3.0 * F4[i]) / 12.0
+        _exp_retract(X, xi, out, E)
+
+
+@_njit
+def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degree, grid_pts,
+                grid_uv, slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
+                max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse):
+    """CF4 steps of ``Plates(ShapeBatch)``, row by row (the numpy path's stages and queries).
+
+    x [B, 17], u [B, 2] (upper plate velocity), h [B] (s).  ``doubling``: two steps of h/2 into
+    out and one of h into coarse, as :meth:`DriftlessSystem.doubling_step`, with its 11
+    velocities in its order (x; the first half step's Y2, Y3, Y4; its end; the second's Y2, Y3,
+    Y4; the full step's Y2, Y3, Y4), so every row sees the same support queries; else one step
+    of h into out (4 velocities).  The support arguments are :meth:`ShapeBatch.kernel_support`'s
+    (slots updated in place).
+
+    Returns:
+        0, or the number of rows not finished (a support solve left to the generic solve, or the
+        singularity rule broken at a stage): the caller then restores the slots and takes the
+        numpy path, which handles those rows.
+    """
+    batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
+             slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
+    tab = (lk, mk, diag, sub, a, b, up, down)
+    work = work_arrays(diag.shape[0] - 1)
+    scratch = support_scratch()
+    buf = np.empty((4, 3))
+    st = np.empty((6, 17))
+    E = np.empty((3, 3))
+    xi = np.empty(11)
+    fv = np.empty(11)
+    f0 = np.empty(11)
+    query = np.empty(17)
+    mid = np.empty(17)
+    n_eval = 11 if doubling else 4
+    for r in range(x.shape[0]):
+        v0, v1, hr = u[r, 0], u[r, 1], h[r]
+        half = 0.5 * hr
+        query[:] = x[r]
+        for e in range(n_eval):
+            if _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
+                                scratch, buf, fv):
+                return 1  # the caller redoes the whole call on the numpy path
+            if not doubling:
+                _cf4_stage(e, hr, fv, x[r], st, E, xi, query, out[r])
+            elif e < 4:  # the first half step, from x
+                if e == 0:
+                    f0[:] = fv
+                _cf4_stage(e, half, fv, x[r], st, E, xi, query, mid)
+                if e == 3:
+                    query[:] = mid
+            elif e < 8:  # the second half step, from its end
+                _cf4_stage(e - 4, half, fv, mid, st, E, xi, query, out[r])
+                if e == 7:  # the full step starts from x with the velocity there
+                    _cf4_stage(0, hr, f0, x[r], st, E, xi, query, coarse[r])
+            else:
+                _cf4_stage(e - 7, hr, fv, x[r], st, E, xi, query, coarse[r])
+    return 0
