@@ -1,6 +1,7 @@
 """Env throughput: single envs, a Python loop over single envs, and the batched vector env.
 
 Run:  .venv/bin/python benchmarks/bench_envs.py [--seconds 2] [--json FILE] [--quick] [--general]
+      [--objects mixed|wide] [--baseline DIR]
 
 Rows (env-steps per second, random actions in [−1, 1]², auto-reset included):
 
@@ -26,7 +27,13 @@ set) and PlateBall batched at 128 and 1,024 sub-envs in the same run (their wind
 PlateRoll's rate as a
 fraction of PlateBall's at the same batch, and the step time split into a fixed cost and a cost
 per sub-env by the line through the two PlateRoll step times, t(B) = t₀ + B·t₁.  Aims: PlateRoll
-≥ 25 % of PlateBall at 1,024 sub-envs, t₀ ≤ 3 ms.
+≥ 25 % of PlateBall at 1,024 sub-envs, t₀ ≤ 3 ms.  ``--objects`` picks PlateRoll's object set
+(``wide``: degree-6 harmonic bodies and aspect up to 4).
+
+Before/after in one run (``--general --baseline DIR``): DIR is a checkout of the code to compare
+against (e.g. ``git archive <commit> | tar -x -C DIR``); the general-bodies table is measured
+for DIR's ``rollrl`` and for this one in alternating subprocesses (``PYTHONPATH``), one window
+each per round, best of ``--repeats`` rounds, and printed with the ratio after/before.
 """
 
 from __future__ import annotations
@@ -34,6 +41,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -110,7 +120,8 @@ CASES = {
 }
 
 
-def general_bodies(seconds: float, repeats: int) -> dict:
+def general_bodies(seconds: float, repeats: int, objects: str = "mixed",
+                   quiet: bool = False) -> dict:
     """PlateRoll (sensing) against PlateBall at 128 and 1,024 sub-envs, and t₀, t₁ of PlateRoll.
 
     The four configurations are timed in turn, one window each per round, best of ``repeats``
@@ -121,7 +132,8 @@ def general_bodies(seconds: float, repeats: int) -> dict:
              for n in sizes]
     steppers = {}
     for env_id, n in cases:
-        venv = make_vec_env(env_id, n, seed=0)
+        kw = {"object_set": objects} if env_id == "rollrl/PlateRoll-v0" else {}
+        venv = make_vec_env(env_id, n, seed=0, **kw)
         venv.reset()
         rng = np.random.default_rng(0)
 
@@ -147,6 +159,18 @@ def general_bodies(seconds: float, repeats: int) -> dict:
     (n0, n1), (t0, t1) = sizes, (step_ms[sizes[0]], step_ms[sizes[1]])
     per_env = (t1 - t0) / (n1 - n0)
     fixed = t0 - n0 * per_env
+    out = {
+        "objects": objects,
+        "plateball": {str(n): ball[n] for n in sizes},
+        "plateroll_sensing": {str(n): roll[n] for n in sizes},
+        "ratio": {str(n): roll[n] / ball[n] for n in sizes},
+        "step_ms": {str(n): step_ms[n] for n in sizes},
+        "fixed_ms": fixed,
+        "per_env_us": 1e3 * per_env,
+    }
+    if quiet:
+        return out
+    print(f"PlateRoll (sensing) on the {objects!r} set")
     header = f"{'sub-envs':>9}{'PlateBall':>12}{'PlateRoll':>12}{'ratio':>8}{'step (ms)':>11}"
     print(header)
     print("-" * len(header))
@@ -155,14 +179,53 @@ def general_bodies(seconds: float, repeats: int) -> dict:
               f"{step_ms[n]:>11.2f}", flush=True)
     print(f"PlateRoll step = {fixed:.2f} ms fixed + {1e3 * per_env:.1f} µs per sub-env "
           f"(line through the two step times)")
-    return {
-        "plateball": {str(n): ball[n] for n in sizes},
-        "plateroll_sensing": {str(n): roll[n] for n in sizes},
-        "ratio": {str(n): roll[n] / ball[n] for n in sizes},
-        "step_ms": {str(n): step_ms[n] for n in sizes},
-        "fixed_ms": fixed,
-        "per_env_us": 1e3 * per_env,
-    }
+    return out
+
+
+def before_after(baseline: str, seconds: float, repeats: int, objects: str) -> dict:
+    """The general-bodies table of ``baseline``'s code and of this one, alternating (module doc)."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    codes = {"before": os.path.abspath(baseline), "after": here}
+    runs: dict[str, list[dict]] = {k: [] for k in codes}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            for tag, path in codes.items():
+                out = os.path.join(tmp, f"{tag}.json")
+                subprocess.run(
+                    [sys.executable, os.path.abspath(__file__), "--general", "--quiet",
+                     "--seconds", str(seconds), "--repeats", "1", "--objects", objects,
+                     "--json", out],
+                    env={**os.environ, "PYTHONPATH": path}, check=True,
+                )
+                with open(out) as fh:
+                    runs[tag].append(json.load(fh)["general"])
+    best = {}
+    for tag, rows in runs.items():
+        roll = {n: max(r["plateroll_sensing"][n] for r in rows) for n in ("128", "1024")}
+        ball = {n: max(r["plateball"][n] for r in rows) for n in ("128", "1024")}
+        step = {n: 1e3 * int(n) / roll[n] for n in roll}
+        per_env = (step["1024"] - step["128"]) / (1024 - 128)
+        best[tag] = {"plateroll_sensing": roll, "plateball": ball, "step_ms": step,
+                     "fixed_ms": step["128"] - 128 * per_env, "per_env_us": 1e3 * per_env}
+    b, a = best["before"], best["after"]
+    print(f"PlateRoll (sensing) on the {objects!r} set, env-steps/s (best of {repeats} "
+          f"alternating rounds); before = {codes['before']}")
+    header = f"{'':<22}{'before':>12}{'after':>12}{'after/before':>14}"
+    print(header)
+    print("-" * len(header))
+    for n in ("128", "1024"):
+        print(f"{'PlateRoll ×' + n:<22}{b['plateroll_sensing'][n]:>12,.0f}"
+              f"{a['plateroll_sensing'][n]:>12,.0f}"
+              f"{a['plateroll_sensing'][n] / b['plateroll_sensing'][n]:>13.2f}×")
+    for n in ("128", "1024"):
+        rb = b["plateroll_sensing"][n] / b["plateball"][n]
+        ra = a["plateroll_sensing"][n] / a["plateball"][n]
+        print(f"{'  of PlateBall ×' + n:<22}{rb:>12.1%}{ra:>12.1%}{ra / rb:>13.2f}×")
+    for key, label, unit in (("fixed_ms", "fixed cost t₀", "ms"),
+                             ("per_env_us", "per sub-env t₁", "µs")):
+        print(f"{label + ' (' + unit + ')':<22}{b[key]:>12.2f}{a[key]:>12.2f}"
+              f"{b[key] / a[key]:>12.2f}× less")
+    return best
 
 
 def main() -> None:
@@ -173,12 +236,22 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short windows (smoke test)")
     parser.add_argument("--general", action="store_true",
                         help="only the general-bodies table (PlateRoll vs PlateBall, fixed cost)")
+    parser.add_argument("--objects", default="mixed", help="PlateRoll's object set (--general)")
+    parser.add_argument("--baseline", help="with --general: a checkout to compare against")
+    parser.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     seconds, repeats = (0.3, 1) if args.quick else (args.seconds, args.repeats)
     results = {}
+    if args.general and args.baseline:
+        results["before_after"] = before_after(args.baseline, seconds, repeats, args.objects)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(results, fh, indent=2)
+        return
     if args.general:
-        results["general"] = general_bodies(seconds, repeats)
-        print("env-steps/s, one thread; best of", repeats, "windows of", seconds, "s")
+        results["general"] = general_bodies(seconds, repeats, args.objects, args.quiet)
+        if not args.quiet:
+            print("env-steps/s, one thread; best of", repeats, "windows of", seconds, "s")
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(results, fh, indent=2)

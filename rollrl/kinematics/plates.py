@@ -34,7 +34,7 @@ from rollrl.geometry import compiled
 from rollrl.geometry.compiled import _njit, _njit_inline, support_row, support_scratch, work_arrays
 from rollrl.geometry.so3 import cross, quat_to_matrix
 from rollrl.geometry.surface import Surface
-from rollrl.kinematics.base import DriftlessSystem
+from rollrl.kinematics.base import CF4_ORDER, DriftlessSystem
 
 _EZ = np.array([0.0, 0.0, 1.0])
 
@@ -173,8 +173,8 @@ class Plates(DriftlessSystem):
         and the caller's numpy path repeats the call with the same queries.
 
         Returns:
-            (out [B, 17], coarse [B, 17] or None): one step of h, or with ``doubling`` two
-            steps of h/2 and one of h.
+            (out [B, 17], ε [B] or None): one step of h, or with ``doubling`` two steps of
+            h/2 and the Richardson estimate of their error against one step of h.
         """
         kernel = getattr(self.surface, "kernel_support", None)
         if not compiled.ENABLED or kernel is None or self.moving_lower:
@@ -186,18 +186,18 @@ class Plates(DriftlessSystem):
         saved = self.surface.save_slots()
         out = np.empty_like(x)
         coarse = np.empty_like(x) if doubling else out
-        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse):
+        err = np.empty(B)
+        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse, err):
             self.surface.restore_slots(saved)
             return None
-        return out, (coarse if doubling else None)
+        return out, (err if doubling else None)
 
     def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DriftlessSystem.doubling_step`, compiled on a ShapeBatch (same queries)."""
         res = self._compiled_cf4(x, u, h, True)
         if res is None:
             return super().doubling_step(x, u, h)
-        fine, coarse = res
-        return fine, self.doubling_error(fine, coarse)
+        return res
 
     def _fixed_steps(self, x: np.ndarray, u: np.ndarray, h: float, substeps: int) -> np.ndarray:
         """``substeps`` CF4 steps of h, each compiled on a ShapeBatch where it applies."""
@@ -371,10 +371,53 @@ def _cf4_stage(j, h, fv, base, st, E, xi, query, out):
         _exp_retract(X, xi, out, E)
 
 
+@_njit_inline
+def _doubling_error(fine, coarse):
+    """θ(R_fine, R_coarse)/(2ᵖ − 1) of two states [17] (:meth:`DriftlessSystem.doubling_error`).
+
+    |log(R_f R_cᵀ)| through the quaternion as :func:`~rollrl.geometry.so3.log_so3` (Shepperd's
+    largest pivot, normalized twice, w ≥ 0, the same small-angle branch below |v| = 1e-8).
+    """
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = fine[3 * i] * coarse[3 * j] + fine[3 * i + 1] * coarse[3 * j + 1] \
+                + fine[3 * i + 2] * coarse[3 * j + 2]
+    r00, r11, r22 = M[0, 0], M[1, 1], M[2, 2]
+    tr = r00 + r11 + r22
+    d21, d02, d10 = M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]
+    s21, s02, s10 = M[2, 1] + M[1, 2], M[0, 2] + M[2, 0], M[1, 0] + M[0, 1]
+    k, best = 0, tr
+    if r00 > best:
+        k, best = 1, r00
+    if r11 > best:
+        k, best = 2, r11
+    if r22 > best:
+        k, best = 3, r22
+    if k == 0:
+        q0, q1, q2, q3 = 1 + tr, d21, d02, d10
+    elif k == 1:
+        q0, q1, q2, q3 = d21, 1 + 2 * r00 - tr, s10, s02
+    elif k == 2:
+        q0, q1, q2, q3 = d02, s10, 1 + 2 * r11 - tr, s21
+    else:
+        q0, q1, q2, q3 = d10, s02, s21, 1 + 2 * r22 - tr
+    for _ in range(2):  # matrix_to_quat normalizes, and quat_to_rotvec once more
+        norm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        q0, q1, q2, q3 = q0 / norm, q1 / norm, q2 / norm, q3 / norm
+        if q0 < 0:
+            q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    s = math.sqrt(q1 * q1 + q2 * q2 + q3 * q3)
+    angle = 2.0 * math.atan2(s, q0)
+    scale = 2.0 / max(q0, 1e-300) if s < 1e-8 else angle / s
+    w0, w1, w2 = q1 * scale, q2 * scale, q3 * scale
+    return math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) / (2.0**CF4_ORDER - 1.0)
+
+
 @_njit
 def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degree, grid_pts,
                 grid_uv, slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
-                max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse):
+                max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse, err):
     """CF4 steps of ``Plates(ShapeBatch)``, row by row (the numpy path's stages and queries).
 
     x [B, 17], u [B, 2] (upper plate velocity), h [B] (s).  ``doubling``: two steps of h/2 into
@@ -382,7 +425,7 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     velocities in its order (x; the first half step's Y2, Y3, Y4; its end; the second's Y2, Y3,
     Y4; the full step's Y2, Y3, Y4), so every row sees the same support queries; else one step
     of h into out (4 velocities).  The support arguments are :meth:`ShapeBatch.kernel_support`'s
-    (slots updated in place).
+    (slots updated in place).  With ``doubling``, err [B] gets the Richardson estimate of out.
 
     Returns:
         0, or the number of rows not finished (a support solve left to the generic solve, or the
@@ -425,4 +468,6 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
                     _cf4_stage(0, hr, f0, x[r], st, E, xi, query, coarse[r])
             else:
                 _cf4_stage(e - 7, hr, fv, x[r], st, E, xi, query, coarse[r])
+        if doubling:
+            err[r] = _doubling_error(out[r], coarse[r])
     return 0
