@@ -29,9 +29,11 @@ from rollrl.geometry import compiled  # noqa: E402
 PARTS = {  # (file suffix, function name) of the entry points whose cumulative share is shown
     "physics (AnalyticPhysics.step)": ("envs/physics.py", "step"),
     "support queries (ShapeBatch.support_point)": ("envs/objects.py", "support_point"),
-    "sensing + reconstruction (RollingCore sensing update)": ("envs/core.py", "update"),
-    "plates model rates (Plates.rates)": ("kinematics/plates.py", "rates"),
-    "CF4 retraction (retract)": ("kinematics/base.py", "retract"),
+    "compiled plates CF4 step (_plates_cf4)": ("kinematics/plates.py", "_plates_cf4"),
+    "plates model rates, numpy (Plates.rates)": ("kinematics/plates.py", "rates"),
+    "CF4 retraction, numpy (retract)": ("kinematics/base.py", "retract"),
+    "sensor readings (_Sensing.read, 10 per step)": ("envs/core.py", "read"),
+    "pose update + reconstruction (_Sensing.end_step)": ("envs/core.py", "end_step"),
 }
 
 
