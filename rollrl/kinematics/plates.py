@@ -179,10 +179,13 @@ class Plates(DriftlessSystem):
         kernel = getattr(self.surface, "kernel_support", None)
         if not compiled.ENABLED or kernel is None or self.moving_lower:
             return None
-        x = np.ascontiguousarray(x, dtype=np.float64)
+        # Fresh, writable C arrays: one numba signature whatever the callers pass (a read-only
+        # broadcast view would compile the kernel once more).
+        x = np.array(x, dtype=np.float64, order="C")
         B = x.shape[0]
-        u = np.ascontiguousarray(np.broadcast_to(u, (B, 2)), dtype=np.float64)
-        h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=np.float64), (B,)))
+        u_in, h_in = u, h
+        u, h = np.empty((B, 2)), np.empty(B)
+        u[...], h[...] = u_in, h_in
         saved = self.surface.save_slots()
         out = np.empty_like(x)
         coarse = np.empty_like(x) if doubling else out
