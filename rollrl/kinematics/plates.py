@@ -173,8 +173,9 @@ class Plates(DriftlessSystem):
         and the caller's numpy path repeats the call with the same queries.
 
         Returns:
-            (out [B, 17], ε [B] or None): one step of h, or with ``doubling`` two steps of
-            h/2 and the Richardson estimate of their error against one step of h.
+            (out [B, 17], coarse [B, 17], ε [B]): with ``doubling`` two steps of h/2, one of
+            h and the Richardson estimate :meth:`doubling_error` of the first against the
+            second; else one step of h (and None, None).
         """
         kernel = getattr(self.surface, "kernel_support", None)
         if not compiled.ENABLED or kernel is None or self.moving_lower:
@@ -193,14 +194,18 @@ class Plates(DriftlessSystem):
         if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse, err):
             self.surface.restore_slots(saved)
             return None
-        return out, (err if doubling else None)
+        return (out, coarse, err) if doubling else (out, None, None)
 
     def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DriftlessSystem.doubling_step`, compiled on a ShapeBatch (same queries)."""
         res = self._compiled_cf4(x, u, h, True)
         if res is None:
             return super().doubling_step(x, u, h)
-        return res
+        fine, coarse, err = res
+        # The kernel computes the base class's estimate; a redefined one is called instead.
+        if type(self).doubling_error is not DriftlessSystem.doubling_error:
+            err = self.doubling_error(fine, coarse)
+        return fine, err
 
     def _fixed_steps(self, x: np.ndarray, u: np.ndarray, h: float, substeps: int) -> np.ndarray:
         """``substeps`` CF4 steps of h, each compiled on a ShapeBatch where it applies."""
