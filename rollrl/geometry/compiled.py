@@ -90,7 +90,7 @@ def tables(degree: int) -> tuple[np.ndarray, ...]:
 
 
 # -- one point ------------------------------------------------------------------------------------
-@_njit_inline
+@_njit
 def _point_jet(f, N, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, out):
     """Jet of c = ρ d at (u, v) for the degree-N coefficients f [≥ (N + 1)²] into out [6, 3].
 
