@@ -265,11 +265,14 @@ def test_mixed_degree_batch_is_served_by_the_kernel(monkeypatch):
     np.testing.assert_allclose(fast._slot_uv, ref._slot_uv, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("kwargs", [{"object_set": "wide"}, {"object_set": "mixed",
-                                                                "privileged": True},
+@pytest.mark.parametrize("kwargs", [{"object_set": "wide"}, {"object_set": "mixed"},
+                                    {"object_set": "mixed", "privileged": True},
                                     {"object_set": "mixed", "step_tolerance": None}])
 def test_env_rollout_matches_numpy_on_every_physics_path(monkeypatch, kwargs):
-    """20 steps of PlateRoll: the doubling trials, the a-priori/fixed steps, mixed degrees."""
+    """20 steps of PlateRoll: the doubling trials, the a-priori/fixed steps, mixed degrees.
+
+    ``wide`` and the first ``mixed`` run the default env (sensing on, step-controlled truth).
+    """
     def rollout():
         venv = make_vec_env("rollrl/PlateRoll-v0", 12, seed=5, **kwargs)
         obs = [venv.reset()]
@@ -278,7 +281,19 @@ def test_env_rollout_matches_numpy_on_every_physics_path(monkeypatch, kwargs):
             obs.append(venv.step(rng.uniform(-1, 1, (12, 2)).astype(np.float32))[0])
         return np.array(obs), venv.core.physics.state()
 
+    from rollrl.kinematics.plates import Plates
+
+    kernel = Plates._compiled_cf4
+    served = []
+
+    def spy(self, *args):
+        res = kernel(self, *args)
+        served.append(res is not None)
+        return res
+
+    monkeypatch.setattr(Plates, "_compiled_cf4", spy)
     obs, x = rollout()
+    assert sum(served) >= 20  # the compiled step served the physics calls
     monkeypatch.setattr(compiled, "ENABLED", False)
     obs_ref, x_ref = rollout()
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
