@@ -29,9 +29,11 @@ from rollrl.geometry import compiled  # noqa: E402
 PARTS = {  # (file suffix, function name) of the entry points whose cumulative share is shown
     "physics (AnalyticPhysics.step)": ("envs/physics.py", "step"),
     "support queries (ShapeBatch.support_point)": ("envs/objects.py", "support_point"),
-    "sensing + reconstruction (RollingCore sensing update)": ("envs/core.py", "update"),
-    "plates model rates (Plates.rates)": ("kinematics/plates.py", "rates"),
-    "CF4 retraction (retract)": ("kinematics/base.py", "retract"),
+    "compiled plates CF4 step (_plates_cf4)": ("kinematics/plates.py", "_plates_cf4"),
+    "plates model rates, numpy (Plates.rates)": ("kinematics/plates.py", "rates"),
+    "CF4 retraction, numpy (retract)": ("kinematics/base.py", "retract"),
+    "sensor readings (_Sensing.read, 10 per step)": ("envs/core.py", "read"),
+    "pose update + reconstruction (_Sensing.end_step)": ("envs/core.py", "end_step"),
 }
 
 
@@ -40,9 +42,10 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=128, help="sub-envs")
     parser.add_argument("--steps", type=int, default=30, help="profiled vector steps")
     parser.add_argument("--top", type=int, default=25, help="entries per table")
+    parser.add_argument("--objects", default="mixed", help="object_set (mixed, wide, ...)")
     args = parser.parse_args()
     n = args.envs
-    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0)
+    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0, object_set=args.objects)
     venv.reset()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (3 + 2 * args.steps, n, 2)).astype(np.float32)
@@ -59,7 +62,8 @@ def main() -> None:
     prof.disable()
     stats = pstats.Stats(prof)
     total = stats.total_tt
-    print(f"PlateRoll (sensing), {n} sub-envs, compiled kernels: {compiled.ENABLED}")
+    print(f"PlateRoll (sensing), {n} sub-envs, object_set {args.objects!r}, "
+          f"compiled kernels: {compiled.ENABLED}")
     print(f"step: {1e3 * plain:.2f} ms ({1e3 * total / args.steps:.2f} ms under the profiler); "
           f"{stats.total_calls / args.steps:,.0f} Python-level calls per step")
     for label, (suffix, name) in PARTS.items():
