@@ -1,8 +1,8 @@
 """Evaluation: seeded task suites, contenders (agents, planners, baselines), reports."""
 
 from rollrl.evaluation.contenders import CONTENDERS, make_contender
+from rollrl.evaluation.episodes import EpisodeRecord, run_episodes
 from rollrl.evaluation.headtohead import (
-    EpisodeRecord,
     markdown_table,
     run_contender,
     summarize,
@@ -21,6 +21,7 @@ __all__ = [
     "make_contender",
     "markdown_table",
     "run_contender",
+    "run_episodes",
     "summarize",
     "write_results",
 ]

@@ -1,17 +1,18 @@
 """Head-to-head evaluation: every contender through the same loop on the same seeded suite.
 
 For each contender and each episode i of the suite: ``env.reset(seed, options)`` with the
-suite's episode i, then ``predict`` → ``env.step`` until the episode ends.  Recorded per episode:
-success, final error (``info[suite.error_key]``: the orientation error in rad, PolyRoll's task
-distance in m), plate travel (m), steps, wall time per decision (ms) and per episode (s).
-Summaries: success rate, medians, and the 90th percentile error.
+suite's episode i, then ``predict`` → ``env.step`` until the episode ends, through
+:func:`rollrl.evaluation.episodes.run_episodes` (the loop training's periodic evaluation runs
+too).  Recorded per episode (:class:`~rollrl.evaluation.episodes.EpisodeRecord`): success,
+final error (the orientation error in rad, PolyRoll's task distance in m), plate travel (m),
+steps, return, wall time per decision (ms) and per episode (s).  Summaries: success rate,
+medians, and the 90th percentile error.
 """
 
 from __future__ import annotations
 
 import json
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -21,55 +22,14 @@ from tqdm import tqdm
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.envs.plate_roll import PlateRollConfig
 from rollrl.evaluation.contenders import make_contender, spec
+from rollrl.evaluation.episodes import EpisodeRecord, run_episodes
 from rollrl.evaluation.output import write_output_folder
 from rollrl.evaluation.suites import Suite, env_config
-
-
-@dataclass
-class EpisodeRecord:
-    """One episode of one contender."""
-
-    success: bool
-    final_error: float
-    plate_travel: float
-    steps: int
-    decision_ms: float
-    decision_ms_max: float
-    episode_s: float
-    errors: list[float] = field(default_factory=list)
-    object: str = ""
-    """The body's name (PlateRoll, PolyRoll), "" for the sphere."""
-    initial_orientation: list[float] = field(default_factory=list)
-    """q₀ = (w, x, y, z) of the episode's start (the plate envs)."""
-    goal_orientation: list[float] = field(default_factory=list)
-    """q_g = (w, x, y, z) of its goal (the plate envs)."""
-    end: str = ""
-    """How it ended: "success", "time-out" or "singular" (the singularity rule)."""
-
-
-END_REASONS = ("success", "time-out", "singular")
-"""The values of :attr:`EpisodeRecord.end`."""
 
 CSV_COLUMNS = ("contender", "episode", "object", "initial_orientation", "goal_orientation",
                "success", "final_error", "plate_travel", "steps", "decision_ms",
                "decision_ms_max", "episode_s", "end")
 """The columns of ``episodes.csv`` (orientations as "w x y z")."""
-
-
-def _object_name(env, info) -> str:
-    u = env.unwrapped
-    if "object" not in info:
-        return ""
-    objects = u.core.objects if hasattr(u, "core") else u.objects
-    return str(objects[int(info["object"])].name)
-
-
-def _end_reason(info, terminated: bool) -> str:
-    if info.get("is_success"):
-        return "success"
-    if terminated and info.get("singular", False):
-        return "singular"
-    return "time-out"
 
 
 def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
@@ -109,6 +69,64 @@ def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = Fals
     return gym.make(suite.env_id, config=config, **render_kwargs)
 
 
+class SuiteEpisodes:
+    """The suite's episodes 0, 1, … in one env, as a vector env of one sub-env.
+
+    The interface of :func:`~rollrl.evaluation.episodes.run_episodes` (SB3's ``VecEnv``
+    convention): ``reset`` starts episode 0 with the suite's (seed, options), and the step that
+    ends episode i starts episode i + 1 (up to ``episodes``).  Episodes below
+    ``record_episodes`` go to ``recorder``; with a list ``video`` the frames [T, H, W, 3] of
+    each of the first ``video_episodes`` episodes are appended to it.
+    """
+
+    num_envs = 1
+
+    def __init__(self, env, suite: Suite, episodes: int, n_objects: int | None, *,
+                 recorder=None, record_episodes: int = 0, name: str = "",
+                 video: list | None = None, video_episodes: int = 1):
+        self.env, self.suite, self.episodes, self.n_objects = env, suite, episodes, n_objects
+        self.recorder, self.record_episodes, self.name = recorder, record_episodes, name
+        self.video, self.video_episodes = video, video_episodes
+        self.i = 0
+        self.reset_infos: list = [None]
+
+    def reset(self) -> np.ndarray:
+        """Start episode 0; its observation as a batch of one."""
+        self.i = 0
+        return self._start()
+
+    def _start(self) -> np.ndarray:
+        reset_seed, options = self.suite.episode(self.i, self.n_objects)
+        obs, info = self.env.reset(seed=reset_seed, options=options)
+        self.reset_infos = [info]
+        self.recording = self.recorder is not None and self.i < self.record_episodes
+        if self.recording:
+            _start_recording(self.recorder, self.env, info, self.name, self.i)
+        self.frames = ([self.env.render()] if self.video is not None
+                       and self.i < self.video_episodes else None)
+        self.steps = 0
+        return np.asarray(obs)[None]
+
+    def step(self, actions):
+        """Step with ``actions[0]``; (obs [1, ...], rewards [1], dones [1], infos [1])."""
+        obs, reward, terminated, truncated, info = self.env.step(actions[0])
+        self.steps += 1
+        if self.recording:
+            _record_step(self.recorder, self.env, info, self.steps)
+        if self.frames is not None:
+            self.frames.append(self.env.render())
+        done = bool(terminated or truncated)
+        info = {**info, "TimeLimit.truncated": bool(truncated and not terminated)}
+        if done:
+            info["terminal_observation"] = obs
+            if self.frames is not None:
+                self.video.append(np.stack(self.frames))
+            self.i += 1
+            if self.i < self.episodes:
+                obs = self._start()[0]
+        return np.asarray(obs)[None], np.array([float(reward)]), np.array([done]), [info]
+
+
 def run_contender(
     name: str,
     suite: Suite,
@@ -125,73 +143,44 @@ def run_contender(
 ) -> list[EpisodeRecord]:
     """Run one contender on the first ``episodes`` episodes of the suite.
 
-    ``deterministic=False`` samples the agent's actions from its policy distribution (torch's
-    generator seeded with ``seed`` first, so a run is reproducible); planners and baselines
-    ignore it.  With a list ``video``, the env renders (``render_mode="rgb_array"``) and the
-    frames [T, H, W, 3] of each of the first ``video_episodes`` episodes are appended to it.
+    The episodes run through :func:`~rollrl.evaluation.episodes.run_episodes` (the loop of
+    training's periodic evaluation) over :class:`SuiteEpisodes`.  ``deterministic=False``
+    samples the agent's actions from its policy distribution (torch's generator seeded with
+    ``seed`` first, so a run is reproducible); planners and baselines ignore it.  With a list
+    ``video``, the env renders (``render_mode="rgb_array"``) and the frames [T, H, W, 3] of
+    each of the first ``video_episodes`` episodes are appended to it.
     """
     env = _env_for(suite, name, env_kwargs, render=video is not None)
     if not deterministic and spec(name).name == "agent":
         import torch
 
         torch.manual_seed(seed)
-    core = getattr(env.unwrapped, "core", None)
+    u = env.unwrapped
+    core = getattr(u, "core", None)
     if core is not None and core.objects_named:  # a set of bodies (PlateRoll)
         n_objects = len(core.objects)
     else:  # PolyRoll's parts; None for the sphere
-        n_objects = len(env.unwrapped.objects) if hasattr(env.unwrapped, "objects") else None
+        n_objects = len(u.objects) if hasattr(u, "objects") else None
+    objects = core.objects if core is not None else getattr(u, "objects", None)
+    names = None if objects is None else [o.name for o in objects]
     policy = make_contender(name, env, agent=agent, seed=seed)
-    out = []
-    for i in tqdm(range(episodes), desc=name, disable=not progress, leave=False):
-        reset_seed, options = suite.episode(i, n_objects)
-        obs, info = env.reset(seed=reset_seed, options=options)
-        record = recorder is not None and i < record_episodes
-        if record:
-            _start_recording(recorder, env, info, name, i)
-        frames = [env.render()] if video is not None and i < video_episodes else None
-        t_episode = time.perf_counter()
-        decision, worst, steps = 0.0, 0.0, 0
-        errors = [float(info[suite.error_key])]
-        start_q = [float(x) for x in info.get("orientation", ())]
-        goal_q = [float(x) for x in info.get("goal_orientation", ())]
-        done, state, first = False, None, True
-        while not done:
-            t0 = time.perf_counter()
-            action, state = policy.predict(
-                obs, state=state, episode_start=np.array([first]), deterministic=deterministic
-            )
-            first = False
-            dt_decision = time.perf_counter() - t0
-            decision += dt_decision
-            worst = max(worst, dt_decision)
-            obs, _, terminated, truncated, info = env.step(action)
-            steps += 1
-            errors.append(float(info[suite.error_key]))
-            if record:
-                _record_step(recorder, env, info, steps)
-            if frames is not None:
-                frames.append(env.render())
-            done = terminated or truncated
-        out.append(
-            EpisodeRecord(
-                success=bool(info["is_success"]),
-                final_error=float(info[suite.error_key]),
-                plate_travel=float(info["plate_travel"]),
-                steps=steps,
-                decision_ms=1e3 * decision / max(steps, 1),
-                decision_ms_max=1e3 * worst,
-                episode_s=time.perf_counter() - t_episode,
-                errors=errors,
-                object=_object_name(env, info),
-                initial_orientation=start_q,
-                goal_orientation=goal_q,
-                end=_end_reason(info, bool(terminated)),
-            )
-        )
-        if frames is not None:
-            video.append(np.stack(frames))
-    env.close()
-    return out
+
+    def predict(obs, state, episode_start):
+        # One observation, not a batch; a new episode starts with no memory.
+        action, state = policy.predict(
+            obs[0], state=None if episode_start[0] else state, episode_start=episode_start,
+            deterministic=deterministic)
+        return [action], state
+
+    source = SuiteEpisodes(env, suite, episodes, n_objects, recorder=recorder,
+                           record_episodes=record_episodes, name=name, video=video,
+                           video_episodes=video_episodes)
+    try:
+        with tqdm(total=episodes, desc=name, disable=not progress, leave=False) as bar:
+            return run_episodes(predict, source, episodes, object_names=names,
+                                progress=bar.update)
+    finally:
+        env.close()
 
 
 def _start_recording(recorder, env, info, name, i):

@@ -48,6 +48,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ProgressBarCallback
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
+from rollrl.evaluation.episodes import run_episodes
 from rollrl.training.config import (
     ExperimentConfig,
     config_from_dict,
@@ -188,40 +189,17 @@ def build_model(cfg: ExperimentConfig, venv: VecEnv, tb_dir: Path | None) -> PPO
 def evaluate_policy_batched(predict, venv: VecEnv, episodes: int) -> dict[str, float]:
     """Run a policy on a vector env for ``episodes`` episodes, a fixed number per sub-env.
 
-    ``predict(obs [B, obs_dim], state, episode_start [B] bool) -> (actions, state)`` is SB3's
-    ``predict`` convention (the state is the recurrent policies' memory; None otherwise).
-    Sub-env b contributes its first ⌊(episodes + b)/B⌋ episodes (as SB3's ``evaluate_policy``
-    does), so the set of episodes does not depend on how long they take: keeping the first
-    ``episodes`` to *finish* would favour short, successful ones.  Returns success rate,
-    median final error (``info["final_error"]`` where the env has it, else the orientation
-    error, rad), median plate travel (m) and mean return.
+    The episodes are those of :func:`rollrl.evaluation.episodes.run_episodes` (sub-env b
+    contributes its first ⌊(episodes + b)/B⌋, so the set does not favour short, successful
+    ones); ``predict(obs [B, obs_dim], state, episode_start [B] bool) -> (actions, state)`` is
+    SB3's ``predict`` convention.  Returns success rate, median final error
+    (:func:`~rollrl.evaluation.episodes.episode_error`: ``info["final_error"]`` where the env
+    has it, else the orientation error, rad), median plate travel (m), mean return and the
+    number of episodes: one row of metrics.csv.
     """
-    obs = venv.reset()
-    n = venv.num_envs
-    targets = np.array([(episodes + b) // n for b in range(n)])
-    counts = np.zeros(n, dtype=int)
-    ret = np.zeros(n)
-    state, episode_start = None, np.ones(n, dtype=bool)
-    done_eps: list[tuple[float, float, float, float]] = []
-    while np.any(counts < targets):
-        actions, state = predict(obs, state, episode_start)
-        obs, rewards, dones, infos = venv.step(actions)
-        episode_start = dones
-        ret += rewards
-        for i in np.flatnonzero(dones):
-            if counts[i] < targets[i]:
-                info = infos[i]
-                done_eps.append(
-                    (
-                        float(info.get("is_success", False)),
-                        float(info.get("final_error", info.get("orientation_error", np.nan))),
-                        float(info.get("plate_travel", np.nan)),
-                        float(ret[i]),
-                    )
-                )
-                counts[i] += 1
-            ret[i] = 0.0
-    a = np.array(done_eps)
+    records = run_episodes(predict, venv, episodes)
+    a = np.array([(float(r.success), r.final_error, r.plate_travel, r.episode_return)
+                  for r in records])
     return {
         "success_rate": float(a[:, 0].mean()),
         "final_error_median": float(np.median(a[:, 1])),
