@@ -151,10 +151,14 @@ def _rewrite(path: Path, content) -> None:
         ({"mean": np.array([object()] * 3), "var": np.ones(3), "clip_obs": 10.0,
           "epsilon": 1e-8}, "not readable"),  # an object array: pickled, refused
         ({"mean": np.zeros(3), "var": np.ones(3)}, "not readable"),  # keys missing
-        ({"mean": np.zeros(3), "var": np.ones(4), "clip_obs": 10.0, "epsilon": 1e-8},
-         "malformed"),
-        ({"mean": np.zeros(3), "var": np.ones(3), "clip_obs": np.nan, "epsilon": 1e-8},
-         "malformed"),
+        ({"mean": np.zeros(3), "var": np.ones(4), "count": 1.0, "clip_obs": 10.0,
+          "epsilon": 1e-8}, "malformed"),
+        ({"mean": np.zeros(3), "var": np.ones(3), "count": 1.0, "clip_obs": np.nan,
+          "epsilon": 1e-8}, "malformed"),
+        ({"mean": np.zeros(3), "var": -np.ones(3), "count": 1.0, "clip_obs": 10.0,
+          "epsilon": 1e-8}, "malformed"),
+        ({"mean": np.zeros(3), "var": np.ones(3), "count": 1.0, "clip_obs": 10.0,
+          "epsilon": 1e-8}, "statistics for observations of shape"),  # not the env's
     ],
 )
 def test_a_malformed_normalization_file_is_named(run_copy, content, says):

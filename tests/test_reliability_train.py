@@ -275,7 +275,7 @@ def test_resume_never_unpickles_a_checkpoint(tiny_config, tmp_path):
     import numpy as np
 
     np.savez(ckpt / "normalization.npz", mean=np.array([Payload(marker)], dtype=object))
-    with pytest.raises(RunError, match=r"normalization\.npz is not plain arrays"):
+    with pytest.raises(RunError, match=r"normalization\.npz: not readable"):
         train(None, resume=run, progress=False)
     assert not marker.exists()
 

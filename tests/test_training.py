@@ -110,8 +110,9 @@ def test_a_training_checkpoint_loads_as_the_policy_of_its_step(tiny_config, tmp_
     obs = obs.astype(np.float32)
     np.testing.assert_array_equal(last.predict(obs)[0], final.predict(obs)[0])
     assert not np.array_equal(early.predict(obs)[0], final.predict(obs)[0])
-    np.testing.assert_array_equal(last._mean, final._mean)  # the step's normalization
-    assert not np.array_equal(early._mean, final._mean)
+    # the step's normalization
+    np.testing.assert_array_equal(last.normalization.mean, final.normalization.mean)
+    assert not np.array_equal(early.normalization.mean, final.normalization.mean)
     with pytest.raises(RunError, match="--best is for a finished run"):
         load_agent(run / "checkpoints" / "step_1024", best=True)
     from rollrl.errors import InvalidInputError

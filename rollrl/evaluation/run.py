@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
-
-import numpy as np
 
 from rollrl._validation import integer
 from rollrl.envs.task import TaskConfig
@@ -115,7 +112,6 @@ def evaluate(
     if checkpoint is not None:
         from rollrl.training.checkpoint import load_agent
 
-        _check_normalization(Path(checkpoint), best)
         agent = load_agent(checkpoint, best=best)
         cfg = agent.config
         if suite is None or suite == cfg.eval.suite:  # the config's episodes are for its suite
@@ -223,45 +219,3 @@ def evaluate(
         "objects": str(objects) if objects is not None else None,
     }
     return results, write_results(out, results, records)
-
-
-def _check_normalization(run: Path, best: bool) -> None:
-    """Raise, naming the file, unless the run's observation statistics are readable plain arrays.
-
-    ``load_agent`` reads ``normalization.npz`` (``best_normalization.npz`` with ``best``) with
-    ``allow_pickle=False``; a truncated, foreign or pickled file would stop it with numpy's own
-    exception.  This check reads it the same way first and says what is wrong with it.
-    """
-    from rollrl.training.runner import RunError
-
-    path = run / ("best_normalization.npz" if best else "normalization.npz")
-    if not path.exists() or run.name.endswith(".partial"):
-        return  # no normalization, or an incomplete run that load_agent reports
-    try:
-        data = np.load(path, allow_pickle=False)
-        if not isinstance(data, np.lib.npyio.NpzFile):
-            raise ValueError("a single array, not an .npz archive of named arrays")
-        with data:
-            arrays = {k: data[k] for k in ("mean", "var", "clip_obs", "epsilon")}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise RunError(
-            f"{path}: not readable observation statistics ({exc}); the file is corrupt or was "
-            "not written by train.py"
-        ) from exc
-    mean, var = arrays["mean"], arrays["var"]
-    numbers = all(a.dtype.kind in "fiu" for a in arrays.values())  # real numbers
-    if not (
-        numbers
-        and all(np.all(np.isfinite(a)) for a in arrays.values())
-        and mean.shape == var.shape
-        and np.all(var >= 0)
-        and arrays["clip_obs"].size == arrays["epsilon"].size == 1
-        and arrays["clip_obs"].item() > 0
-        and arrays["epsilon"].item() > 0
-    ):
-        raise RunError(
-            f"{path}: malformed observation statistics (needed: finite numeric mean and var of "
-            f"one shape, var ≥ 0, positive scalars clip_obs and epsilon; got "
-            + ", ".join(f"{k} {a.dtype}{list(a.shape)}" for k, a in arrays.items())
-            + "); the file is corrupt or was not written by train.py"
-        )

@@ -2,7 +2,8 @@
 
 Only plain data is read: ``config.yaml`` (YAML, safe loader), ``policy.pt`` (a tensor state dict
 loaded with ``torch.load(weights_only=True)``, which refuses pickled code) and
-``normalization.npz`` (``allow_pickle=False``).  Nothing reads SB3's ``.zip`` files, which
+``normalization.npz`` (:func:`~rollrl.training.normalization.load_normalization`,
+``allow_pickle=False``).  Nothing reads SB3's ``.zip`` files, which
 unpickle: ``--resume`` has its own plain-data checkpoints (:mod:`rollrl.training.state`).
 """
 
@@ -16,6 +17,7 @@ import torch
 import yaml
 
 from rollrl.training.config import ConfigError, ExperimentConfig, config_from_dict
+from rollrl.training.normalization import Normalization, load_normalization
 from rollrl.training.runner import RunError, build_model
 
 
@@ -23,23 +25,25 @@ class AgentPolicy:
     """A trained PPO policy with its observation normalization.
 
     Attributes:
+        normalization: the run's observation statistics (None: it does not normalize).
         config: the run's resolved config.
         run: the run folder.
     """
 
     name = "agent"
 
-    def __init__(self, model, mean, var, clip, eps, config: ExperimentConfig, run: Path):
+    def __init__(self, model, normalization: Normalization | None, config: ExperimentConfig,
+                 run: Path):
         self.model = model
-        self._mean, self._var, self._clip, self._eps = mean, var, clip, eps
+        self.normalization = normalization
         self.config = config
         self.run = run
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Apply the saved running normalization (identity when none was saved)."""
-        if self._mean is None:
+        if self.normalization is None:
             return obs
-        return np.clip((obs - self._mean) / np.sqrt(self._var + self._eps), -self._clip, self._clip)
+        return self.normalization.normalize(obs)
 
     @property
     def recurrent(self) -> bool:
@@ -87,7 +91,7 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
 
         ckpt = load_checkpoint(run)
         return _build_agent(run, run.parent.parent / "config.yaml", ckpt.tensors["policy"],
-                            run / "model.pt", ckpt.normalization)
+                            run / "model.pt", run / "normalization.npz")
     if run.name.endswith(".partial"):
         raise RunError(
             f"{run} is an incomplete run (still training, or interrupted): finish it with "
@@ -103,16 +107,15 @@ def load_agent(run_dir: str | Path, *, best: bool = False) -> AgentPolicy:
     except Exception as exc:
         raise RunError(f"{weights}: cannot read the weights ({exc}); the file is corrupt") from exc
     norm_path = run / ("best_normalization.npz" if best else "normalization.npz")
-    norm = None
-    if norm_path.exists():
-        with np.load(norm_path, allow_pickle=False) as data:
-            norm = {k: np.asarray(data[k]) for k in data.files}
-    return _build_agent(run, cfg_path, state, weights, norm, norm_path)
+    return _build_agent(run, cfg_path, state, weights, norm_path)
 
 
-def _build_agent(run: Path, cfg_path: Path, state: dict, weights: Path, norm: dict | None,
-                 norm_path: Path | None = None) -> AgentPolicy:
-    """The agent of config ``cfg_path`` with policy ``state`` and normalization ``norm``."""
+def _build_agent(run: Path, cfg_path: Path, state: dict, weights: Path,
+                 norm_path: Path) -> AgentPolicy:
+    """The agent of config ``cfg_path``, policy ``state`` and normalization ``norm_path``.
+
+    The normalization file must exist where the config normalizes observations.
+    """
     if not cfg_path.is_file():
         raise RunError(f"{run}: {cfg_path} is missing")
     try:
@@ -132,16 +135,9 @@ def _build_agent(run: Path, cfg_path: Path, state: dict, weights: Path, norm: di
             f"{weights} does not fit {cfg.env.id} with the run's network "
             f"(observation space {venv.observation_space.shape}): {exc}"
         ) from exc
-    mean = var = None
-    clip, eps = 10.0, 1e-8
-    if norm is not None:
-        norm_path = norm_path or weights.parent / "normalization.npz"
-        mean, var = norm["mean"], norm["var"]
-        clip, eps = float(norm["clip_obs"]), float(norm["epsilon"])
-        if mean.shape != venv.observation_space.shape:
-            raise RunError(
-                f"{norm_path}: statistics for observations of shape {mean.shape}, but "
-                f"{cfg.env.id} observes {venv.observation_space.shape}: checkpoint and env differ"
-            )
-    venv.close()
-    return AgentPolicy(model, mean, var, clip, eps, cfg, run)
+    try:
+        norm = load_normalization(norm_path, shape=venv.observation_space.shape,
+                                  missing_ok=not cfg.train.normalize_observations)
+    finally:
+        venv.close()
+    return AgentPolicy(model, norm, cfg, run)

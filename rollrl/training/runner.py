@@ -55,6 +55,7 @@ from rollrl.training.config import (
     validate_config,
     with_overrides,
 )
+from rollrl.training.normalization import save_normalization
 from rollrl.training.runfolder import (
     RunError,
     RunInterrupted,
@@ -70,7 +71,6 @@ from rollrl.training.state import (
     load_checkpoint,
     restore,
     save_checkpoint,
-    save_normalization,
 )
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}

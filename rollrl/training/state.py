@@ -7,8 +7,8 @@ A checkpoint is a folder ``checkpoints/step_N/`` of the run folder, written as
   read with ``torch.load(weights_only=True)``, which refuses anything but tensors and
   containers of plain values (no pickled code);
 - ``normalization.npz``: the observation statistics (mean, var, count, clip_obs, epsilon) as in
-  the run folder's ``normalization.npz``, read with ``allow_pickle=False``; absent when the run
-  does not normalize;
+  the run folder's ``normalization.npz`` (:mod:`rollrl.training.normalization`, read with
+  ``allow_pickle=False``); absent when the run does not normalize;
 - ``state.json``: the format version, PPO's counters (``num_timesteps``, ``n_updates``,
   ``episode_num``), NumPy's and Python's global RNG states and the best periodic evaluation so
   far (``{"timesteps", "success_rate"}`` or null);
@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from rollrl.training.normalization import Normalization, load_normalization, save_normalization
 from rollrl.training.runfolder import RunError
 
 FORMAT = 1
@@ -52,29 +53,19 @@ class Checkpoint:
         step: environment steps N.
         tensors: ``model.pt``'s dict (policy, optimizer, torch_rng).
         state: ``state.json``'s dict.
-        normalization: ``normalization.npz``'s arrays, or None.
+        normalization: ``normalization.npz``'s statistics, or None.
     """
 
     path: Path
     step: int
     tensors: dict[str, Any]
     state: dict[str, Any]
-    normalization: dict[str, np.ndarray] | None
+    normalization: Normalization | None
 
     @property
     def best(self) -> dict | None:
         """The best periodic evaluation as of this step (timesteps, success_rate) or None."""
         return self.state.get("best")
-
-
-def save_normalization(venv, path: Path) -> None:
-    """Observation statistics of a VecNormalize env as plain arrays (nothing for other envs)."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    if isinstance(venv, VecNormalize):
-        rms = venv.obs_rms
-        np.savez(path, mean=rms.mean, var=rms.var, count=rms.count, clip_obs=venv.clip_obs,
-                 epsilon=venv.epsilon)
 
 
 def checkpoint_steps(run: Path) -> list[int]:
@@ -180,16 +171,7 @@ def load_checkpoint(path: Path) -> Checkpoint:
         and math.isfinite(best["success_rate"])
     ):
         raise _fail(path, f"state.json best {best!r} is not {{timesteps, success_rate}}")
-    norm = None
-    if (path / "normalization.npz").is_file():
-        try:
-            with np.load(path / "normalization.npz", allow_pickle=False) as data:
-                norm = {k: np.asarray(data[k]) for k in data.files}
-        except (ValueError, OSError, EOFError) as exc:
-            raise _fail(path, f"normalization.npz is not plain arrays ({exc})") from None
-        missing = {"mean", "var", "count"} - set(norm)
-        if missing:
-            raise _fail(path, f"normalization.npz lacks {sorted(missing)}")
+    norm = load_normalization(path / "normalization.npz", missing_ok=True)
     return Checkpoint(path, step, tensors, state, norm)
 
 
@@ -213,13 +195,13 @@ def restore(model, ckpt: Checkpoint) -> None:
     if isinstance(env, VecNormalize):
         if ckpt.normalization is None:
             raise _fail(ckpt.path, "normalization.npz is missing but the run normalizes")
-        if ckpt.normalization["mean"].shape != env.obs_rms.mean.shape:
-            raise _fail(ckpt.path, f"normalization.npz has shape "
-                                   f"{ckpt.normalization['mean'].shape}, the env observes "
-                                   f"{env.obs_rms.mean.shape}")
-        env.obs_rms.mean = ckpt.normalization["mean"].astype(np.float64)
-        env.obs_rms.var = ckpt.normalization["var"].astype(np.float64)
-        env.obs_rms.count = float(ckpt.normalization["count"])
+        norm = ckpt.normalization
+        if norm.mean.shape != env.obs_rms.mean.shape:
+            raise _fail(ckpt.path, f"normalization.npz has shape {norm.mean.shape}, the env "
+                                   f"observes {env.obs_rms.mean.shape}")
+        env.obs_rms.mean = norm.mean.astype(np.float64)
+        env.obs_rms.var = norm.var.astype(np.float64)
+        env.obs_rms.count = norm.count
     s = ckpt.state
     model.num_timesteps = ckpt.step
     model._n_updates = int(s["n_updates"])
