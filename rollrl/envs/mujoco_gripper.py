@@ -20,33 +20,10 @@ Notation (docs/design.md §2, §3.2, §3.6; world frame z up, the lower plate's 
   :mod:`rollrl.sensing.ft_sensor`: the force the object applies to the upper plate, world
   axes, torque about the sensor origin s = p_top (the centre of the plate's contact face).
 
-The model (settings measured in docs/design.md §5.1):
-
-- Lower plate: a fixed box.  Upper plate: a massless box on a carriage with x/y/z slide joints
-  and gravity compensation; x and y are driven by ``position`` actuators (stiffness k_p,
-  damping k_v = 2√(k_p m) for the carriage mass m) whose target is x_ref + k_v v/k_p (the
-  *lead* term cancels the servo lag at constant v) plus F_xy/k_p from the F/T reading (a
-  feed-forward of the contact force, so a tilted contact axis does not push the plate off its
-  path); z is a ``motor`` pressing down with the grasp force f_g.  Mocap plates are not used:
-  MuJoCo's contacts with mocap bodies do not roll objects.
-- Object: a free body with the true shape (a native sphere or ellipsoid geom, otherwise the
-  convex mesh of :func:`~rollrl.geometry.mesh.surface_mesh`; multi-point CCD disabled, since it
-  puts several contacts on flat hull faces and makes the object spin).
-- Contacts: elliptic cones, impratio 10, Newton solver, stiff ``solref``/``solimp`` (≈ 50 µm
-  penetration at 5 N), noslip iterations; a semi-implicit Euler integrator with no x/y joint
-  damping (implicit integrators with joint damping make the top contact slip).
-- Spin: no slip at both contacts leaves one free rotation, about the contact axis d.  What
-  fixes it is a modelling choice (``MuJoCoGripperConfig.spin_law``).  "axis" (default) gives
-  the kinematics of docs/design.md §3.2 / seed 000, ω·d = 0: point contacts without torsional
-  friction (condim 3) plus a torque −c (ω·d̂ + k σ) d̂ on the object (σ = ∫ω·d̂ dt; a stiff,
-  critically damped constraint) standing in for the quasi-static assumption.  "normal" gives
-  soft-finger contacts (condim 4): torsional friction about the contact normals e_z enforces
-  ω_z = 0 instead, which differs from ω·d = 0 by ω·d̂ = −ω_z^(3.2)/d̂_z whenever d is tilted
-  (measured: a tilted 35/30/22 mm ellipsoid on a 2 s arc, 0.66 rad rolled, ends 0.16 rad away
-  from the §3.2 model and within 4e-4 rad of the ω_z = 0 law).  Both agree for a sphere.
-- F/T sensor: ``force``/``torque`` sensors at a site on the (massless) plate's face; MuJoCo
-  reports the carriage's force on the plate, which is −(F, M) because nothing else acts on a
-  massless body.
+This module is the simulator (reset, stepping, contacts, slip and spin, the F/T wrench).  The
+model it steps is described and written as MJCF in :mod:`rollrl.envs.mujoco_model`, with the
+settings and time-step checks of :mod:`rollrl.envs.mujoco_config`; their names are importable
+from here too.
 
 The pitfall when reading MuJoCo: after ``mj_step`` the positions, contacts and sensors in
 ``data`` belong to the state *before* the step.  :meth:`MuJoCoGripper.step` ends with
@@ -63,15 +40,15 @@ import mujoco
 import numpy as np
 
 from rollrl._validation import as_array, positive
+from rollrl.envs.mujoco_config import MuJoCoGripperConfig, check_timestep, steps_per_period
+from rollrl.envs.mujoco_model import ModelBuildError, build_mjcf, compile_model
 from rollrl.envs.task import check_start_position
 from rollrl.errors import InvalidInputError, RollrlError
-from rollrl.geometry.analytic import Ellipsoid, Sphere
-from rollrl.geometry.mesh import TriangleMesh, surface_mesh
 from rollrl.geometry.so3 import quat_to_matrix
 from rollrl.geometry.surface import Surface
 from rollrl.sensing.ft_sensor import Wrench
 
-__all__ = [
+__all__ = [  # the config's and the model builder's names too, where they were imported from
     "GripperContacts",
     "ModelBuildError",
     "MuJoCoGripper",
@@ -81,153 +58,13 @@ __all__ = [
     "SlipStats",
     "SlipVelocity",
     "build_mjcf",
+    "check_timestep",
+    "steps_per_period",
 ]
-
-_INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
-
-
-class ModelBuildError(InvalidInputError):
-    """MuJoCo rejected the generated model (the message names the problem and the model).
-
-    Attributes:
-        xml: the MJCF text that MuJoCo rejected.
-    """
-
-    def __init__(self, message: str, xml: str = ""):
-        super().__init__(message)
-        self.xml = xml
 
 
 class PhysicsDivergenceError(RollrlError, ArithmeticError):
     """The simulation diverged (MuJoCo reported bad accelerations or a non-finite state)."""
-
-
-def _finite_tuple(name: str, value, size: int, positive_entries: bool = False) -> tuple:
-    arr = as_array(name, value)
-    if arr.shape != (size,):
-        raise InvalidInputError(f"MuJoCoGripperConfig.{name} must have {size} entries, got {value}")
-    if positive_entries and np.any(arr <= 0):
-        raise InvalidInputError(f"MuJoCoGripperConfig.{name} entries must be > 0, got {value}")
-    return tuple(float(a) for a in arr)
-
-
-@dataclass(frozen=True)
-class MuJoCoGripperConfig:
-    """Physics settings of :class:`MuJoCoGripper`.
-
-    Defaults are the measured settings of docs/design.md §5.1 except the contact
-    dimensionality, which follows ``spin_law`` (condim 3 for the default "axis").
-    """
-
-    integrator: str = "Euler"
-    """MuJoCo integrator: "Euler" (semi-implicit, default) or "RK4"; "implicit"/"implicitfast"
-    are accepted but slip where joints are damped."""
-    condim: int | None = None
-    """Contact dimensionality: 3 (sliding friction), 4 (+ torsional: no spin about the normal)
-    or 6 (+ rolling friction, which opposes ideal rolling); None: 4 for spin_law "normal", 3 for
-    "axis" (which needs 3)."""
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    """Sliding, torsional (m) and rolling (m) friction coefficients of every geom."""
-    solref: tuple[float, float] = (0.004, 1.0)
-    """Contact time constant (s) and damping ratio."""
-    solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
-    """Contact impedance (d₀, d_width, width in m)."""
-    impratio: float = 10.0
-    """Ratio of frictional to normal constraint impedance (elliptic cones)."""
-    tolerance: float = 1e-10
-    """Tolerance of the Newton constraint solver."""
-    noslip_iterations: int = 10
-    """Iterations of MuJoCo's no-slip post-processor (0 turns it off)."""
-    servo_kp: float = 2e4
-    """Stiffness of the x/y position actuators, N/m."""
-    carriage_mass: float = 0.5
-    """Mass of the upper-plate carriage, kg (the plate itself is massless for the F/T sensor)."""
-    force_feedforward: bool = True
-    """Add the measured horizontal contact force to the servo target (F_xy/k_p), so the plate
-    follows its commanded path when the contact axis is tilted."""
-    object_density: float = 1000.0
-    """Density of the object, kg/m³."""
-    object_gravity: bool = True
-    """Whether gravity acts on the object; False compensates it (the two-force body of seed 000
-    §3, whose lower contact the F/T wrench axis then locates exactly)."""
-    plate_half_size: float = 0.15
-    """Half the side of the square plates, m (the object must stay on them)."""
-    plate_thickness: float = 0.005
-    """Thickness of the plates, m."""
-    mesh_subdivisions: int = 5
-    """Icosphere subdivisions of the mesh of a non-analytic object (5: 10,242 vertices)."""
-    settle_time: float = 0.2
-    """Seconds of physics after a reset, with the grasp force on, for the contacts to settle."""
-    spin_law: str = "axis"
-    """Which rotation about the contact axis the contacts forbid.  "normal": soft-finger contacts
-    (condim ≥ 4) resist spin about the contact normals e_z, so ω_z = 0 — what rubber-padded
-    plates do.  "axis": the kinematics of seed 000, docs/design.md §3.2, ω·d = 0 — torsion-free
-    point contacts (condim 3) plus a stiff spin constraint on ω·d̂ that stands in for the
-    quasi-static assumption.  The two agree when d is vertical (a sphere) and differ for a
-    tilted axis."""
-    spin_damping: float = 0.9
-    """For spin_law "axis": β, the fraction of ω·d̂ the spin constraint's damping removes per
-    physics step (0 < β < 1: an explicit damper is stable below 2 and monotone below 1); its
-    stiffness on σ = ∫ω·d̂ dt is set to critical damping, β/(4h)."""
-    track_slip: bool = True
-    """Integrate slip and spin at every physics step (Python work per physics step: about 15 %
-    of the step time with a sphere; turn off for speed)."""
-
-    def __post_init__(self):
-        if self.integrator not in _INTEGRATORS:
-            raise InvalidInputError(
-                f"MuJoCoGripperConfig.integrator must be one of {_INTEGRATORS}, got "
-                f"{self.integrator!r}"
-            )
-        if self.spin_law not in ("normal", "axis"):
-            raise InvalidInputError(
-                f'MuJoCoGripperConfig.spin_law must be "normal" or "axis", got {self.spin_law!r}'
-            )
-        if not 0.0 < self.spin_damping < 1.0:
-            raise InvalidInputError(
-                f"MuJoCoGripperConfig.spin_damping must lie in (0, 1), got {self.spin_damping!r}"
-            )
-        if self.condim is not None and self.condim not in (3, 4, 6):
-            raise InvalidInputError(
-                f"MuJoCoGripperConfig.condim must be 3, 4, 6 or None, got {self.condim!r}"
-            )
-        if self.spin_law == "axis" and self.condim not in (None, 3):
-            raise InvalidInputError(
-                f'MuJoCoGripperConfig: spin_law "axis" needs condim 3 (torsional friction would '
-                f"enforce ω_z = 0 instead), got condim {self.condim}"
-            )
-        object.__setattr__(self, "friction", _finite_tuple("friction", self.friction, 3, True))
-        object.__setattr__(self, "solref", _finite_tuple("solref", self.solref, 2))
-        object.__setattr__(self, "solimp", _finite_tuple("solimp", self.solimp, 3))
-        for name in ("impratio", "tolerance", "servo_kp", "carriage_mass", "object_density",
-                     "plate_half_size", "plate_thickness", "settle_time"):
-            positive(f"MuJoCoGripperConfig.{name}", getattr(self, name))
-        if int(self.noslip_iterations) != self.noslip_iterations or self.noslip_iterations < 0:
-            raise InvalidInputError(
-                "MuJoCoGripperConfig.noslip_iterations must be an integer ≥ 0, got "
-                f"{self.noslip_iterations!r}"
-            )
-        if self.solref[0] <= 0:
-            raise InvalidInputError(
-                f"MuJoCoGripperConfig.solref time constant must be > 0 s, got {self.solref}"
-            )
-        if not 0 <= int(self.mesh_subdivisions) <= 7:
-            raise InvalidInputError(
-                "MuJoCoGripperConfig.mesh_subdivisions must be in 0..7, got "
-                f"{self.mesh_subdivisions!r}"
-            )
-
-    @property
-    def contact_dim(self) -> int:
-        """The condim of every geom: ``condim``, or its default for the spin law."""
-        if self.condim is not None:
-            return int(self.condim)
-        return 3 if self.spin_law == "axis" else 4
-
-    @property
-    def servo_kv(self) -> float:
-        """Damping of the x/y position actuators, N·s/m: critical, 2√(k_p m)."""
-        return 2.0 * float(np.sqrt(self.servo_kp * self.carriage_mass))
 
 
 @dataclass(frozen=True)
@@ -321,124 +158,6 @@ class _SlipAccumulator:
             setattr(self, name, getattr(self, name) + getattr(other, name))
 
 
-def _fmt(values) -> str:
-    return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
-
-
-def _object_geom(surface: Surface, subdivisions: int) -> tuple[str, str, TriangleMesh | None]:
-    """(asset XML, geom attributes, mesh or None) of the object's collision geom."""
-    if isinstance(surface, Sphere):
-        return "", f'type="sphere" size="{surface.radius:.17g}" pos="{_fmt(surface.center)}"', None
-    if isinstance(surface, Ellipsoid):
-        attrs = f'type="ellipsoid" size="{_fmt(surface.semi_axes)}" pos="{_fmt(surface.center)}"'
-        return "", attrs, None
-    surface.require_convex()  # MuJoCo collides with the convex hull: it must be the surface
-    mesh = surface_mesh(surface, subdivisions)
-    asset = (
-        f'<asset><mesh name="object" vertex="{_fmt(mesh.vertices)}" '
-        f'face="{" ".join(str(int(i)) for i in mesh.faces.ravel())}"/></asset>'
-    )
-    return asset, 'type="mesh" mesh="object"', mesh
-
-
-def check_timestep(name: str, timestep: float, config: MuJoCoGripperConfig | None = None) -> float:
-    """MuJoCo's time step h (s): finite, > 0 and ≤ half the contacts' solref time constant.
-
-    Above solref/2 MuJoCo silently softens the contacts (its documented stability limit).
-
-    Raises:
-        InvalidInputError: h outside (0, solref/2] (the message names ``name`` and the bound).
-    """
-    h = positive(name, timestep)
-    limit = 0.5 * (config or MuJoCoGripperConfig()).solref[0]
-    if h > limit:
-        raise InvalidInputError(
-            f"{name} = {timestep} s must be ≤ solref time constant / 2 = {limit} s (MuJoCo "
-            "would silently soften the contacts)"
-        )
-    return h
-
-
-def steps_per_period(dt: float, timestep: float) -> int:
-    """The number n = dt / h of physics steps per control period (dt a whole multiple of h).
-
-    Raises:
-        InvalidInputError: dt ≤ 0, or not a whole number of time steps.
-    """
-    dt = positive("dt", dt)
-    n = round(dt / timestep)
-    if n < 1 or abs(n * timestep - dt) > 1e-9 * max(dt, 1.0):
-        raise InvalidInputError(
-            f"dt = {dt} s must be a positive whole multiple of the physics time step "
-            f"{timestep} s (nearest: {max(n, 1)} steps = {max(n, 1) * timestep} s)"
-        )
-    return n
-
-
-def build_mjcf(surface: Surface, grasp_force: float, timestep: float,
-               config: MuJoCoGripperConfig) -> tuple[str, TriangleMesh | None]:
-    """The MJCF text of the gripper holding ``surface`` (module doc for the model).
-
-    Args:
-        surface: the object's surface in its body frame (convex).
-        grasp_force: f_g, N (the z motor's control range covers it).
-        timestep: physics time step, s.
-        config: the physics settings.
-
-    Returns:
-        (MJCF XML, the object's mesh or None for a native sphere/ellipsoid geom).
-    """
-    c = config
-    asset, geom, mesh = _object_geom(surface, c.mesh_subdivisions)
-    L, t = c.plate_half_size, c.plate_thickness
-    grav = "" if c.object_gravity else ' gravcomp="1"'
-    noslip = f' noslip_iterations="{int(c.noslip_iterations)}"' if c.noslip_iterations else ""
-    xml = f"""<mujoco model="rollrl_plate_gripper">
-  <compiler angle="radian" autolimits="true"/>
-  <option timestep="{timestep:.17g}" integrator="{c.integrator}" cone="elliptic"
-          impratio="{c.impratio:.17g}" solver="Newton" tolerance="{c.tolerance:.17g}"{noslip}>
-    <flag multiccd="disable"/>
-  </option>
-  <default>
-    <geom condim="{c.contact_dim}" friction="{_fmt(c.friction)}" solref="{_fmt(c.solref)}"
-          solimp="{_fmt(c.solimp)}"/>
-  </default>
-  {asset}
-  <worldbody>
-    <geom name="lower_plate" type="box" size="{L:.17g} {L:.17g} {t / 2:.17g}"
-          pos="0 0 {-t / 2:.17g}" contype="1" conaffinity="2"/>
-    <body name="carriage" gravcomp="1">
-      <joint name="plate_x" type="slide" axis="1 0 0"/>
-      <joint name="plate_y" type="slide" axis="0 1 0"/>
-      <joint name="plate_z" type="slide" axis="0 0 1"/>
-      <inertial pos="0 0 {t:.17g}" mass="{c.carriage_mass:.17g}"
-                diaginertia="1e-3 1e-3 1e-3"/>
-      <body name="upper_plate">
-        <geom name="upper_plate" type="box" size="{L:.17g} {L:.17g} {t / 2:.17g}"
-              pos="0 0 {t / 2:.17g}" density="0" contype="1" conaffinity="2"/>
-        <site name="ft_sensor" pos="0 0 0"/>
-      </body>
-    </body>
-    <body name="object"{grav}>
-      <freejoint name="object"/>
-      <geom name="object" {geom} density="{c.object_density:.17g}" contype="2"
-            conaffinity="1"/>
-    </body>
-  </worldbody>
-  <actuator>
-    <position name="plate_x" joint="plate_x" kp="{c.servo_kp:.17g}" kv="{c.servo_kv:.17g}"/>
-    <position name="plate_y" joint="plate_y" kp="{c.servo_kp:.17g}" kv="{c.servo_kv:.17g}"/>
-    <motor name="grasp" joint="plate_z" ctrlrange="{-2 * grasp_force:.17g} 0"/>
-  </actuator>
-  <sensor>
-    <force name="ft_force" site="ft_sensor"/>
-    <torque name="ft_torque" site="ft_sensor"/>
-  </sensor>
-</mujoco>
-"""
-    return xml, mesh
-
-
 class MuJoCoGripper:
     """A convex object rolled between two parallel plates, simulated by MuJoCo (one env).
 
@@ -481,16 +200,8 @@ class MuJoCoGripper:
         self.grasp_force = positive("grasp_force", grasp_force)
         self.config = config or MuJoCoGripperConfig()
         self.timestep = check_timestep("timestep", timestep, self.config)
-        self.xml, self.mesh = build_mjcf(surface, self.grasp_force, self.timestep, self.config)
-        try:
-            self.model = mujoco.MjModel.from_xml_string(self.xml)
-        except ValueError as exc:
-            name = getattr(surface, "name", type(surface).__name__)
-            raise ModelBuildError(
-                f"MuJoCoGripper: MuJoCo could not build the model of {name}: {exc} "
-                "(the generated MJCF is in the exception's .xml)",
-                self.xml,
-            ) from exc
+        self.xml, self.mesh, self.model = compile_model(surface, self.grasp_force, self.timestep,
+                                                        self.config)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._upper_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "upper_plate")
