@@ -17,6 +17,8 @@ from rollrl.envs import (
     PlateRollConfig,
     PlateRollEnv,
     PlateRollMuJoCoEnv,
+    PolyRollConfig,
+    PolyRollEnv,
     env_class,
 )
 from rollrl.envs.task import TaskConfig
@@ -36,7 +38,7 @@ def _table_arguments(cls: type) -> set[str]:
     return names
 
 
-@pytest.mark.parametrize("cls", [PlateBallEnv, PlateRollEnv])
+@pytest.mark.parametrize("cls", [PlateBallEnv, PlateRollEnv, PolyRollEnv])
 def test_the_argument_tables_list_exactly_the_config_arguments(cls):
     assert _table_arguments(cls) - {"render_mode"} == set(cls.argument_names())
 
@@ -51,10 +53,13 @@ NONDEFAULT = {
                       "sensor_rate": 20.0, "pose_correction": True, "sensor_noise": None,
                       "grasp_force": 4.0, "substeps": 2, "step_tolerance": None,
                       "singular_ratio": 0.1, "physics": "mujoco", "mujoco_timestep": 0.002},
+    PolyRollConfig: {"object_set": "regular", "split": "test", "size": 0.04,
+                     "success_threshold": 0.02, "goal_rolls": (3, 5), "max_steps": 12,
+                     "reward": {"step": 0.1}},
 }
 
 
-@pytest.mark.parametrize("cls", [PlateBallConfig, PlateRollConfig])
+@pytest.mark.parametrize("cls", [PlateBallConfig, PlateRollConfig, PolyRollConfig])
 def test_flat_arguments_land_in_their_component_and_round_trip(cls):
     flat = NONDEFAULT[cls]
     c = cls.from_kwargs(**flat)
@@ -71,6 +76,9 @@ def test_flat_arguments_land_in_their_component_and_round_trip(cls):
         assert (c.physics.backend, c.physics.substeps, c.sensing.shape_degree,
                 c.objects.split, c.observation.critic_state) == ("mujoco", 2, 2, "test", True)
         assert c.task.max_steps == 20 and c.task.dt == 0.1
+    if cls is PolyRollConfig:
+        assert c.reward.step == 0.1 and c.task.success_threshold == 0.02
+        assert PolyRollConfig(size=0.04).task.success_threshold == 0.25 * 0.04  # None: 0.25ℓ
 
 
 def test_plateball_length_scale_follows_the_radius_unless_given():
@@ -99,6 +107,10 @@ def test_plateball_length_scale_follows_the_radius_unless_given():
     ("rollrl/PlateRoll-v0", {"physics": "mujoco", "mujoco_timestep": 0.004},
      "mujoco_timestep"),
     ("rollrl/PlateRollMuJoCo-v0", {"physics": "analytic"}, "runs on MuJoCo"),
+    ("rollrl/PolyRoll-v0", {"goal_roll": (2, 3)}, "unknown argument 'goal_roll' of "
+                                                  "PolyRollConfig"),
+    ("rollrl/PolyRoll-v0", {"success_threshold": 0.0}, "success_threshold"),
+    ("rollrl/PolyRoll-v0", {"split": "val"}, "split must be one of"),
 ])
 def test_bad_flat_arguments_are_named_everywhere(env_id, bad, match):
     with pytest.raises(InvalidInputError, match=match):
@@ -139,6 +151,25 @@ def test_a_typed_config_gives_the_env_of_its_flat_arguments():
         np.testing.assert_array_equal(x, y)
 
 
+def test_a_typed_polyroll_config_gives_the_env_of_its_flat_arguments():
+    flat = {"object_set": "regular", "max_steps": 6, "goal_rolls": [3, 4], "reward": {"step": 1}}
+    a = gym.make("rollrl/PolyRoll-v0", **flat)
+    b = gym.make("rollrl/PolyRoll-v0", config=PolyRollConfig.from_kwargs(**flat))
+    assert a.unwrapped.task == b.unwrapped.task
+    rng = np.random.default_rng(0)
+    obs_a, _ = a.reset(seed=4)
+    obs_b, _ = b.reset(seed=4)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    for action in rng.integers(4, size=6):
+        ra, rb = a.step(int(action)), b.step(int(action))
+        np.testing.assert_array_equal(ra[0], rb[0])
+        assert ra[1:4] == rb[1:4]
+    with pytest.raises(InvalidInputError, match="either config or flat"):
+        PolyRollEnv(config=PolyRollConfig(), size=0.04)
+    with pytest.raises(InvalidInputError, match="must be a PolyRollConfig"):
+        PolyRollEnv(config=PlateBallConfig())
+
+
 def test_dataclasses_replace_overrides_a_setting():
     base = PlateBallConfig()
     short = dataclasses.replace(base, task=dataclasses.replace(base.task, max_steps=4))
@@ -163,7 +194,9 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     c = env_config(roll, {"dt": 0.3, "max_steps": 7, "shape_degree": 2})
     assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
         TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
-    assert env_config(SUITES["polyroll-test"]) is None
+    assert env_config(SUITES["polyroll-test"]) == PolyRollConfig(split="test")
+    # PolyRoll's success threshold is read from its config, with no env built (eval.py).
+    assert env_config(SUITES["polyroll-test"], {"size": 0.04}).task.success_threshold == 0.01
     # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
     assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
 

@@ -31,7 +31,7 @@ from rollrl.envs.plate_roll import (
     PlateRollEnv,
     PlateRollMuJoCoEnv,
 )
-from rollrl.envs.poly_roll import PolyRollEnv, TippingPolicy, poly_object_set
+from rollrl.envs.poly_roll import PolyRollConfig, PolyRollEnv, TippingPolicy, poly_object_set
 from rollrl.envs.task import EnvConfig, ObservationLayout, RewardWeights, TaskConfig
 from rollrl.errors import InvalidInputError
 
@@ -87,6 +87,7 @@ __all__ = [
     "PlateRollConfig",
     "PlateRollEnv",
     "PlateRollMuJoCoEnv",
+    "PolyRollConfig",
     "PolyRollEnv",
     "RewardWeights",
     "RollingCore",

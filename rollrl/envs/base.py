@@ -5,8 +5,9 @@ Notation: as :mod:`rollrl.envs.core`.  Every rolling env (PlateBall, PlateRoll) 
 :class:`~rollrl.envs.task.EnvConfig`) whose constructor builds its core through
 ``build_core(num_envs, config)``; the vector envs (:mod:`rollrl.envs.vector`) call the same
 ``build_core`` with n sub-envs.  Flat keyword arguments (``gymnasium.make``, YAML
-``env.kwargs``) become the config through :meth:`RollingEnv.make_config`, so an argument means
-the same thing everywhere and is validated once.
+``env.kwargs``) become the config through ``make_config``
+(:class:`~rollrl.envs.task.ConfiguredEnv`), so an argument means the same thing everywhere and
+is validated once.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from rollrl.envs import _streams
 from rollrl.envs.core import RollingCore
 from rollrl.envs.render import AVAILABLE_RENDER_MODES, CoreRenderer, check_render_mode
-from rollrl.envs.task import EnvConfig
+from rollrl.envs.task import ConfiguredEnv, EnvConfig
 from rollrl.errors import InvalidInputError
 
 __all__ = ["RollingEnv"]
@@ -33,7 +34,7 @@ def info_row(info: dict[str, np.ndarray], i: int) -> dict[str, Any]:
     return out
 
 
-class RollingEnv(gym.Env):
+class RollingEnv(ConfiguredEnv, gym.Env):
     """A rolling env with one sub-env (subclasses document the task; see the module doc).
 
     Args:
@@ -45,29 +46,6 @@ class RollingEnv(gym.Env):
     metadata = {"render_modes": list(AVAILABLE_RENDER_MODES), "render_fps": 1}  # noqa: RUF012
     Config: ClassVar[type[EnvConfig]]
     """The env's typed configuration (subclasses set it)."""
-
-    @classmethod
-    def make_config(cls, config: EnvConfig | None = None, **kwargs) -> EnvConfig:
-        """``config`` (an instance of ``cls.Config``), or the config of the flat ``kwargs``.
-
-        Raises:
-            InvalidInputError: both given, a config of another env, an unknown flat argument or
-                a bad value (each named).
-        """
-        if config is None:
-            return cls.Config.from_kwargs(**kwargs)
-        if kwargs:
-            raise InvalidInputError(f"{cls.__name__}: pass either config or flat arguments, "
-                                    f"got config and {sorted(kwargs)}")
-        if not isinstance(config, cls.Config):
-            raise InvalidInputError(f"{cls.__name__}: config must be a {cls.Config.__name__}, "
-                                    f"got {type(config).__name__}")
-        return config
-
-    @classmethod
-    def argument_names(cls) -> tuple[str, ...]:
-        """The flat arguments of ``cls`` besides ``render_mode`` (the class doc's table)."""
-        return cls.Config.argument_names()
 
     def __init__(self, core: RollingCore, render_mode: str | None = None):
         render_mode = check_render_mode(render_mode)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -34,7 +35,7 @@ from rollrl.envs.render import (
     polyhedron_mesh,
     show_frame,
 )
-from rollrl.envs.task import Weights
+from rollrl.envs.task import ConfiguredEnv, EnvConfig, Weights
 from rollrl.errors import InvalidInputError
 from rollrl.polyhedra import (
     Configuration,
@@ -47,8 +48,8 @@ from rollrl.polyhedra import (
     wrap_angle,
 )
 
-__all__ = ["POLY_OBJECT_SETS", "PolyObject", "PolyRewardWeights", "PolyRollEnv", "PolyRollTask",
-           "TippingPolicy", "poly_object_set"]
+__all__ = ["POLY_OBJECT_SETS", "PolyObject", "PolyRewardWeights", "PolyRollConfig",
+           "PolyRollEnv", "PolyRollTask", "TippingPolicy", "poly_object_set"]
 
 POLY_OBJECT_SETS = ("mixed", "regular", "random")
 """Object sets of PolyRoll (:func:`poly_object_set`)."""
@@ -168,7 +169,54 @@ class PolyRollTask:
     """Reward weights."""
 
 
-class PolyRollEnv(gym.Env):
+@dataclass(frozen=True)
+class PolyRollConfig(EnvConfig):
+    """The typed configuration of ``rollrl/PolyRoll-v0`` (flat arguments: the env's table)."""
+
+    object_set: str = "mixed"
+    """"mixed", "regular" or "random" (:func:`poly_object_set`)."""
+    split: str = "train"
+    """"train", "test" (held out) or "all"."""
+    size: float = 0.03
+    """ℓ, the mean edge length of every part (m)."""
+    success_threshold: float | None = None
+    """Success when the goal face is down and D ≤ this (m); None: 0.25·size."""
+    goal_rolls: tuple[int, int] = (2, 8)
+    """Range of the goal walk's length L (inclusive)."""
+    max_steps: int = 30
+    """Time limit (steps)."""
+    reward: PolyRewardWeights | None = None
+    """Reward weights (None: the defaults; a mapping of their fields is accepted)."""
+
+    def __post_init__(self):
+        if self.object_set not in POLY_OBJECT_SETS:
+            raise InvalidInputError(f"object_set must be one of {POLY_OBJECT_SETS}, got "
+                                    f"{self.object_set!r}")
+        if self.split not in POLY_SPLITS:
+            raise InvalidInputError(f"split must be one of {POLY_SPLITS}, got {self.split!r}")
+        object.__setattr__(self, "size", positive("size", self.size))
+        if self.success_threshold is not None:
+            object.__setattr__(self, "success_threshold",
+                               positive("success_threshold", self.success_threshold))
+        rolls = tuple(self.goal_rolls) if isinstance(self.goal_rolls, Sequence) else ()
+        if len(rolls) != 2 or not all(isinstance(r, int | np.integer) and not isinstance(r, bool)
+                                      for r in rolls) or not 1 <= rolls[0] <= rolls[1]:
+            raise InvalidInputError(
+                f"goal_rolls must be two integers 1 ≤ min ≤ max, got {self.goal_rolls!r}"
+            )
+        object.__setattr__(self, "goal_rolls", (int(rolls[0]), int(rolls[1])))
+        object.__setattr__(self, "max_steps", integer("max_steps", self.max_steps, 1))
+        object.__setattr__(self, "reward", PolyRewardWeights.from_value(self.reward))
+
+    @property
+    def task(self) -> PolyRollTask:
+        """The task settings (the success threshold resolved)."""
+        threshold = 0.25 * self.size if self.success_threshold is None else \
+            self.success_threshold
+        return PolyRollTask(self.size, threshold, self.max_steps, self.goal_rolls, self.reward)
+
+
+class PolyRollEnv(ConfiguredEnv, gym.Env):
     """Tip a polyhedral part over its edges to a goal face, position and heading.
 
     ## Description
@@ -253,6 +301,9 @@ class PolyRollEnv(gym.Env):
     | `reward` | None | :class:`PolyRewardWeights` or a dict of its fields |
     | `render_mode` | None | None, `"rgb_array"` or `"human"` (`rollrl.envs.render`) |
 
+    Flat keyword arguments, or ``config=`` a :class:`PolyRollConfig` (typed, frozen; each
+    default written once there).
+
     ## Version history
 
     - v0: first version.
@@ -260,35 +311,19 @@ class PolyRollEnv(gym.Env):
 
     metadata = {"render_modes": list(AVAILABLE_RENDER_MODES), "render_fps": 2}  # noqa: RUF012
 
-    def __init__(
-        self,
-        object_set: str = "mixed",
-        split: str = "train",
-        size: float = 0.03,
-        success_threshold: float | None = None,
-        goal_rolls: Sequence[int] = (2, 8),
-        max_steps: int = 30,
-        reward: PolyRewardWeights | Mapping | None = None,
-        render_mode: str | None = None,
-    ):
+    Config: ClassVar[type[PolyRollConfig]]  # set below the class
+
+    def __init__(self, render_mode: str | None = None, config: PolyRollConfig | None = None,
+                 **kwargs):
+        c = self.make_config(config, **kwargs)
+        self.config = c
         self.render_mode = check_render_mode(render_mode)
         self._renderer: SceneRenderer | None = None
         self._window = None
         self._has_reset = False
-        size = positive("size", size)
-        self.objects = poly_object_set(object_set, split, size)
-        every = poly_object_set(object_set, "all", size)
-        threshold = 0.25 * size if success_threshold is None else positive(
-            "success_threshold", success_threshold)
-        rolls = tuple(goal_rolls) if isinstance(goal_rolls, Sequence) else ()
-        if len(rolls) != 2 or not all(isinstance(r, int | np.integer) and not isinstance(r, bool)
-                                      for r in rolls) or not 1 <= rolls[0] <= rolls[1]:
-            raise InvalidInputError(
-                f"goal_rolls must be two integers 1 ≤ min ≤ max, got {goal_rolls!r}"
-            )
-        max_steps = integer("max_steps", max_steps, 1)
-        self.task = PolyRollTask(size, threshold, max_steps, (int(rolls[0]), int(rolls[1])),
-                                 PolyRewardWeights.from_value(reward))
+        self.objects = poly_object_set(c.object_set, c.split, c.size)
+        every = poly_object_set(c.object_set, "all", c.size)
+        self.task = c.task
         self.n_actions = max(o.rolling.max_edges for o in every)
         K = self.n_actions
         self.action_space = gym.spaces.Discrete(K)
@@ -575,6 +610,9 @@ class PolyRollEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+PolyRollEnv.Config = PolyRollConfig
 
 
 class TippingPolicy:

@@ -40,6 +40,7 @@ from rollrl.errors import InvalidInputError
 
 __all__ = [
     "START_POSITION_LIMIT",
+    "ConfiguredEnv",
     "EnvConfig",
     "ObservationField",
     "ObservationLayout",
@@ -244,6 +245,39 @@ class EnvConfig:
             holder = self if comp is None else getattr(self, comp)
             out[name] = getattr(holder, self.RENAME.get(name, name) if comp else name)
         return out
+
+
+class ConfiguredEnv:
+    """Mixin of an env whose arguments are a typed configuration ``Config`` (an EnvConfig).
+
+    The env takes ``config=`` one, or its flat keyword arguments.
+    """
+
+    Config: ClassVar[type[EnvConfig]]
+    """The env's typed configuration (subclasses set it)."""
+
+    @classmethod
+    def make_config(cls, config: EnvConfig | None = None, **kwargs) -> EnvConfig:
+        """``config`` (an instance of ``cls.Config``), or the config of the flat ``kwargs``.
+
+        Raises:
+            InvalidInputError: both given, a config of another env, an unknown flat argument or
+                a bad value (each named).
+        """
+        if config is None:
+            return cls.Config.from_kwargs(**kwargs)
+        if kwargs:
+            raise InvalidInputError(f"{cls.__name__}: pass either config or flat arguments, "
+                                    f"got config and {sorted(kwargs)}")
+        if not isinstance(config, cls.Config):
+            raise InvalidInputError(f"{cls.__name__}: config must be a {cls.Config.__name__}, "
+                                    f"got {type(config).__name__}")
+        return config
+
+    @classmethod
+    def argument_names(cls) -> tuple[str, ...]:
+        """The flat arguments of ``cls`` besides ``render_mode`` (the class doc's table)."""
+        return cls.Config.argument_names()
 
 
 @dataclass(frozen=True)

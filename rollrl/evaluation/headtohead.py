@@ -58,8 +58,6 @@ def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = Fals
         kwargs.pop("residual", None)
     config = env_config(suite, kwargs)
     render_kwargs = {"render_mode": "rgb_array"} if render else {}
-    if config is None:  # an env without a typed config (PolyRoll): its flat arguments
-        return gym.make(suite.env_id, **kwargs, **suite.env_kwargs, **render_kwargs)
     if isinstance(config, PlateRollConfig):
         # The agent sees what it was trained on; a privileged contender sees the truth.
         privileged = (env_kwargs.get("privileged", False) if spec(contender).name == "agent"

@@ -191,15 +191,7 @@ def evaluate(
         raise
     if recorder is not None:
         recorder.close()
-    config = env_config(s, env_kwargs)
-    if config is not None:
-        task = config.task
-    else:  # an env without a typed config (PolyRoll): its own task, built once to read it
-        import gymnasium as gym
-
-        probe = gym.make(s.env_id, **{**env_kwargs, **s.env_kwargs})
-        task = probe.unwrapped.task
-        probe.close()
+    task = env_config(s, env_kwargs).task
     threshold = float(task.success_threshold)
     if video is not None:
         write_videos(Path(video), videos, fps=1.0 / float(getattr(task, "dt", TaskConfig.dt)))

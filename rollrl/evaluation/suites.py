@@ -78,18 +78,15 @@ class PolyRollSuite(Suite):
                                           else {})
 
 
-def env_config(suite: Suite, env_kwargs: dict | None = None) -> EnvConfig | None:
-    """The typed config of the suite's env, or None for an env without one (PolyRoll).
+def env_config(suite: Suite, env_kwargs: dict | None = None) -> EnvConfig:
+    """The typed config of the suite's env.
 
     The suite's arguments override ``env_kwargs`` (a checkpoint's own).
 
     Raises:
         InvalidInputError: an unknown argument or a bad value (named).
     """
-    cls = env_class(suite.env_id)
-    if not hasattr(cls, "make_config"):
-        return None
-    return cls.make_config(**{**(env_kwargs or {}), **suite.env_kwargs})
+    return env_class(suite.env_id).make_config(**{**(env_kwargs or {}), **suite.env_kwargs})
 
 
 def _defaults(config: EnvConfig, *names: str) -> dict:
