@@ -46,7 +46,8 @@ class EpisodeRecord:
     decision_ms_max: float
     """The slowest decision (ms)."""
     episode_s: float
-    """Wall time from its first observation to its last step (s)."""
+    """Wall time from its first observation to the return of its last step (s); where the env
+    starts the next episode inside that step (the module doc), that start is included."""
     errors: list[float] = field(default_factory=list)
     """:func:`episode_error` at the start (where the env gives reset infos) and after each step."""
     object: str = ""
