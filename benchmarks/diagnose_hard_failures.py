@@ -14,7 +14,10 @@ agent and each contender in it:
    which no plate velocity turns the body at first order: ω = d × (v + ġe_z)/|d|²,
    docs/design.md §3.10) and the rest, with |d| against the body's longest diameter 2ρ_max;
    the nearest approach to the goal, the agent's action size over the episode's second half,
-   and the worst |θ̂ − θ| of the estimated error against the true one (sensing agents).
+   and the worst |θ̂ − θ| of the estimated error against the true one (sensing agents);
+4. with ``--planner N``, the true-shape continuation planner (privileged, as eval's
+   ``continuation`` contender) on the first N episodes whose goal stands an elongated body up
+   (|a_long·e_z| ≥ 0.8): can they be solved within the time limit at all?
 
     .venv/bin/python benchmarks/diagnose_hard_failures.py \\
         checkpoints/ablations/plateroll-wide-seed0/eval-plateroll-test-hard \\
@@ -25,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -68,6 +72,9 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path, default=None,
                     help="the agent's run folder: replay its failed elongated episodes")
     ap.add_argument("--replay", type=int, default=10, help="failed episodes to replay")
+    ap.add_argument("--planner", type=int, default=0, metavar="N",
+                    help="run the true-shape continuation planner (privileged) on the first N "
+                         "episodes whose goal stands an elongated body up (|a_long·e_z| ≥ 0.8)")
     args = ap.parse_args()
 
     rows = list(csv.DictReader(open(args.eval_dir / "episodes.csv")))
@@ -98,6 +105,10 @@ def main() -> None:
         if m.any():
             print(f"  aspect ≥ {args.aspect:g}, by the goal's |a_long·e_z|: " + " | ".join(
                 _bins(up[m], s[m], [0, 0.5, 0.8, 0.95, 1.0001], "")))
+        if contender == "agent" and args.planner:
+            chosen = [(int(r["episode"]), bool(ok)) for r, ok, el, u
+                      in zip(rr, s, m, up, strict=True) if el and u >= 0.8][: args.planner]
+            _planner_on(suite, chosen)
         if contender != "agent" or args.checkpoint is None:
             continue
         from rollrl.training.checkpoint import load_agent
@@ -143,6 +154,35 @@ def main() -> None:
             if misled:
                 print(f"  the estimate's error θ̂ against the true θ, worst over every step of "
                       f"these episodes: {max(misled):.2e} rad")
+
+
+def _planner_on(suite, chosen) -> None:
+    """The true-shape continuation planner on the suite's episodes ``chosen`` [(i, agent ok)]."""
+    from rollrl.evaluation.contenders import make_contender, spec
+
+    config = env_config(suite, {})
+    config = dataclasses.replace(config, observation=dataclasses.replace(
+        config.observation, privileged=spec("continuation").privileged))
+    env = gym.make(suite.env_id, config=config)
+    n = len(env.unwrapped.core.objects)
+    policy = make_contender("continuation", env)
+    wins = 0
+    print(f"  the true-shape planner on {len(chosen)} upright goals (episode, agent, planner, "
+          "final error, steps):")
+    for i, agent_ok in chosen:
+        seed, options = suite.episode(i, n)
+        obs, info = env.reset(seed=seed, options=options)
+        done, steps, state = False, 0, None
+        while not done:
+            action, state = policy.predict(obs, state=state, episode_start=np.array([steps == 0]),
+                                           deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            done = terminated or truncated
+        wins += bool(info["is_success"])
+        print(f"    episode {i:3d}  agent {int(agent_ok)}  planner {int(info['is_success'])}  "
+              f"{float(info['orientation_error']):.3f} rad  {steps} steps", flush=True)
+    print(f"  planner: {wins} of {len(chosen)}")
 
 
 if __name__ == "__main__":
