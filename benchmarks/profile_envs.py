@@ -32,8 +32,9 @@ PARTS = {  # (file suffix, function name) of the entry points whose cumulative s
     "compiled plates CF4 step (_plates_cf4)": ("kinematics/plates.py", "_plates_cf4"),
     "plates model rates, numpy (Plates.rates)": ("kinematics/plates.py", "rates"),
     "CF4 retraction, numpy (retract)": ("kinematics/base.py", "retract"),
-    "sensor readings (_Sensing.read, 10 per step)": ("envs/core.py", "read"),
-    "pose update + reconstruction (_Sensing.end_step)": ("envs/core.py", "end_step"),
+    "sensor readings (SensingEstimate.read, 10 per step)": ("envs/sensing_estimate.py", "read"),
+    "pose update + reconstruction (SensingEstimate.end_step)": ("envs/sensing_estimate.py",
+                                                                "end_step"),
 }
 
 

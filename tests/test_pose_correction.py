@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from rollrl.envs import AnalyticPhysics, RollingCore, SensingConfig
-from rollrl.envs.core import drift_envelope
 from rollrl.envs.objects import object_set
+from rollrl.envs.sensing_estimate import drift_envelope
 from rollrl.envs.task import TaskConfig
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import Ellipsoid, StarSurface

@@ -17,7 +17,7 @@ continuation planner through the same loop as agents (:mod:`rollrl.envs.planner`
 
 import gymnasium
 
-from rollrl.envs.core import RESET_OPTIONS, RollingCore, SensingConfig
+from rollrl.envs.core import RESET_OPTIONS, RollingCore
 from rollrl.envs.object_files import FileBody, load_bodies, load_objects
 from rollrl.envs.objects import FAMILIES, ObjectSet, RollingObject, ShapeBatch, object_set
 from rollrl.envs.physics import AnalyticPhysics, GripperPhysics, MuJoCoPhysics
@@ -32,6 +32,7 @@ from rollrl.envs.plate_roll import (
     PlateRollMuJoCoEnv,
 )
 from rollrl.envs.poly_roll import PolyRollConfig, PolyRollEnv, TippingPolicy, poly_object_set
+from rollrl.envs.sensing_estimate import SensingConfig, SensingEstimate
 from rollrl.envs.task import EnvConfig, ObservationLayout, RewardWeights, TaskConfig
 from rollrl.errors import InvalidInputError
 
@@ -95,6 +96,7 @@ __all__ = [
     "RollingVecEnv",
     "RollingVectorEnv",
     "SensingConfig",
+    "SensingEstimate",
     "ShapeBatch",
     "TaskConfig",
     "TippingPolicy",

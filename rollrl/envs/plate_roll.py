@@ -16,11 +16,12 @@ import numpy as np
 
 from rollrl._validation import integer
 from rollrl.envs.base import RollingEnv
-from rollrl.envs.core import RollingCore, SensingConfig
+from rollrl.envs.core import RollingCore
 from rollrl.envs.objects import is_hard
 from rollrl.envs.objects import object_set as _object_set
 from rollrl.envs.physics import AnalyticPhysics, MuJoCoPhysics
 from rollrl.envs.planner import PlannerConfig
+from rollrl.envs.sensing_estimate import SensingConfig
 from rollrl.envs.task import EnvConfig, TaskConfig
 from rollrl.errors import InvalidInputError
 from rollrl.sensing.ft_sensor import noise_model
