@@ -22,7 +22,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from rollrl.envs.objects import ShapeBatch, object_set  # noqa: E402
+from rollrl.envs.objects import object_set  # noqa: E402
+from rollrl.geometry import ShapeBatch  # noqa: E402
 from rollrl.geometry.so3 import matrix_to_quat, random_rotations  # noqa: E402
 from rollrl.kinematics.base import DriftlessSystem  # noqa: E402
 from rollrl.kinematics.plates import Plates  # noqa: E402

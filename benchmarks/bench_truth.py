@@ -42,9 +42,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from rollrl.envs.objects import RollingObject, ShapeBatch, object_set  # noqa: E402
+from rollrl.envs.objects import RollingObject, object_set  # noqa: E402
 from rollrl.envs.physics import AnalyticPhysics  # noqa: E402
-from rollrl.geometry import Ellipsoid  # noqa: E402
+from rollrl.geometry import Ellipsoid, ShapeBatch  # noqa: E402
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_matrix  # noqa: E402
 from rollrl.kinematics.plates import Plates  # noqa: E402
 

@@ -28,7 +28,7 @@ from rollrl.geometry import compiled  # noqa: E402
 
 PARTS = {  # (file suffix, function name) of the entry points whose cumulative share is shown
     "physics (AnalyticPhysics.step)": ("envs/physics.py", "step"),
-    "support queries (ShapeBatch.support_point)": ("envs/objects.py", "support_point"),
+    "support queries (ShapeBatch.support_point)": ("geometry/support.py", "support_point"),
     "compiled plates CF4 step (_plates_cf4)": ("kinematics/plates.py", "_plates_cf4"),
     "plates model rates, numpy (Plates.rates)": ("kinematics/plates.py", "rates"),
     "CF4 retraction, numpy (retract)": ("kinematics/base.py", "retract"),

@@ -19,9 +19,10 @@ import pytest
 pytest.importorskip("numba")
 
 from rollrl.envs import make_vec_env
-from rollrl.envs.objects import ShapeBatch, _fast_support, _RowHarmonics, object_set
+from rollrl.envs.objects import object_set
 from rollrl.geometry import compiled
 from rollrl.geometry.harmonics import real_sph_harm
+from rollrl.geometry.support import ShapeBatch, _fast_support, _RowHarmonics
 from rollrl.geometry.surface import contact_geometry_from_jet
 
 EPS = np.finfo(float).eps

@@ -20,7 +20,6 @@ from rollrl.envs import (
     GripperPhysics,
     RollingCore,
     RollingObject,
-    ShapeBatch,
     make_vec_env,
     make_vector_env,
     object_set,
@@ -30,7 +29,7 @@ from rollrl.envs.objects import MIN_CONVEXITY, SPLITS
 from rollrl.envs.task import TaskConfig
 from rollrl.envs.vector import ENV_CLASSES
 from rollrl.errors import InvalidInputError
-from rollrl.geometry import Ellipsoid
+from rollrl.geometry import Ellipsoid, ShapeBatch
 from rollrl.geometry.so3 import geodesic_angle, matrix_to_quat, random_rotations
 from rollrl.kinematics.plates import Plates
 
@@ -565,7 +564,7 @@ def test_support_failure_rule(monkeypatch, compiled_path):
     On both paths (``rollrl.geometry.compiled`` and the numpy reference): no fast Newton
     iterations and a generic solve that always diverges.
     """
-    import rollrl.envs.objects as objects_module
+    import rollrl.geometry.support as support_module
     from rollrl.geometry import compiled
 
     monkeypatch.setattr(compiled, "ENABLED", compiled_path and compiled.ENABLED)
@@ -574,10 +573,10 @@ def test_support_failure_rule(monkeypatch, compiled_path):
     n = np.tile([0.3, -0.2, 1.0], (4, 1))
 
     def diverge(self, *args, **kwargs):
-        raise objects_module.ConvergenceError("forced")
+        raise support_module.ConvergenceError("forced")
 
-    monkeypatch.setattr(objects_module, "_FAST_MAX_ITER", 0)
-    monkeypatch.setattr(objects_module._RowHarmonics, "support_parameters", diverge)
+    monkeypatch.setattr(support_module, "_FAST_MAX_ITER", 0)
+    monkeypatch.setattr(support_module._RowHarmonics, "support_parameters", diverge)
     s = batch.support_point(n)
     assert np.all(np.isfinite(s))
     assert batch.take_failures().all()

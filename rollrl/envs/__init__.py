@@ -19,7 +19,7 @@ import gymnasium
 
 from rollrl.envs.core import RESET_OPTIONS, RollingCore
 from rollrl.envs.object_files import FileBody, load_bodies, load_objects
-from rollrl.envs.objects import FAMILIES, ObjectSet, RollingObject, ShapeBatch, object_set
+from rollrl.envs.objects import FAMILIES, ObjectSet, RollingObject, object_set
 from rollrl.envs.physics import AnalyticPhysics, GripperPhysics, MuJoCoPhysics
 from rollrl.envs.planner import EnvPlannerPolicy, PlannerConfig, planner_policy
 from rollrl.envs.plate_ball import PlateBallConfig, PlateBallEnv
@@ -97,7 +97,6 @@ __all__ = [
     "RollingVectorEnv",
     "SensingConfig",
     "SensingEstimate",
-    "ShapeBatch",
     "TaskConfig",
     "TippingPolicy",
     "env_class",

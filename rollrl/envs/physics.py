@@ -50,9 +50,10 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from rollrl._validation import positive
-from rollrl.envs.objects import RollingObject, ShapeBatch
+from rollrl.envs.objects import RollingObject
 from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry.so3 import cross, matrix_to_quat
+from rollrl.geometry.support import ShapeBatch
 from rollrl.kinematics.base import MAX_SUBSTEPS, check_tolerance, propose_step
 from rollrl.kinematics.plates import PlateBall, Plates
 from rollrl.sensing.ft_sensor import squeeze_force

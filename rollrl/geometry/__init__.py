@@ -1,10 +1,15 @@
-"""Surfaces, their differential geometry (Montana's M, K, T), support maps; rotations; polyhedra."""
+"""Surfaces, their differential geometry (Montana's M, K, T), support maps; rotations; polyhedra.
+
+:class:`ShapeBatch` is the support map of B different bodies at once
+(:mod:`~rollrl.geometry.support`).
+"""
 
 from rollrl.geometry.analytic import Cylinder, Ellipsoid, Plane, Sphere
 from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
 from rollrl.geometry.star import ConvexityReport, StarSurface
+from rollrl.geometry.support import ShapeBatch, SupportBody
 from rollrl.geometry.surface import ContactGeometry, Surface, SurfaceJet
 
 __all__ = [
@@ -16,8 +21,10 @@ __all__ = [
     "Plane",
     "Polyhedron",
     "ProfileJet",
+    "ShapeBatch",
     "Sphere",
     "StarSurface",
+    "SupportBody",
     "Surface",
     "SurfaceJet",
     "SurfaceOfRevolution",

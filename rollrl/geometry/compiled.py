@@ -16,13 +16,13 @@ Each kernel is the numpy reference written out point by point (one loop over row
 temporaries per row): the same recurrences for P̄_l^m and their θ-derivatives
 (:mod:`~rollrl.geometry.harmonics`), the same radial product rule
 (:func:`~rollrl.geometry.analytic.radial_jet`), the same Montana formulas, and the same damped
-Gauss-map Newton iteration as :func:`rollrl.envs.objects._fast_support` (turn n through the whole
-angle θ, step on the sphere of directions, halve up to 8 times while θ does not drop, give a row
-up near a pole, at a non-positive det K M or at a singular chart); cos(m u), sin(m u) come from
-the angle-addition recurrence where numpy calls cos and sin per order.  They agree with the numpy
-path to round-off; ``tests/test_compiled.py`` compares them.  Why compiled: at degree 4 a row's
-jet is a few hundred flops, so the numpy path is dominated by the fixed cost of its ~70 array
-calls per Newton iteration (≈ 20 k calls per env step), not by arithmetic.
+Gauss-map Newton iteration as :func:`rollrl.geometry.support._fast_support` (turn n through the
+whole angle θ, step on the sphere of directions, halve up to 8 times while θ does not drop, give
+a row up near a pole, at a non-positive det K M or at a singular chart); cos(m u), sin(m u) come
+from the angle-addition recurrence where numpy calls cos and sin per order.  They agree with the
+numpy path to round-off; ``tests/test_compiled.py`` compares them.  Why compiled: at degree 4 a
+row's jet is a few hundred flops, so the numpy path is dominated by the fixed cost of its ~70
+array calls per Newton iteration (≈ 20 k calls per env step), not by arithmetic.
 
 Selection: :data:`ENABLED` (from the environment variable ``ROLLRL_COMPILED``; ``0`` selects
 the pure-numpy reference path everywhere).  The kernels compile on first use and are cached on
@@ -262,7 +262,7 @@ def _direction(u, v, out):
 
 @_njit_inline
 def _gauss_step(u, v, xy, inv, normal_angle, n, out):
-    """One Newton step on the Gauss map from α = (u, v) towards n (see objects._gauss_step).
+    """One Newton step on the Gauss map from α = (u, v) towards n (see support._gauss_step).
 
     xy [2, 3]: the Gauss frame's x and y as rows; inv: (K M)⁻¹; normal_angle: θ at α.
     Writes the new α into out [2].
@@ -322,7 +322,7 @@ def row_geometry(F, rows, uv, lk, mk, diag, sub, a, b, up, down):
 
 @_njit
 def gauss_steps(uv, xy, inv, normal, n):
-    """Batched Gauss-map Newton steps (objects._gauss_step): the new α [k, 2].
+    """Batched Gauss-map Newton steps (support._gauss_step): the new α [k, 2].
 
     From α = uv [k, 2] with the Gauss frame's x, y as rows xy [k, 2, 3], (K M)⁻¹ inv [k, 2, 2]
     and normals [k, 3] there, towards the directions n [k, 3].
@@ -431,7 +431,7 @@ def _solve_row(f, N, ni, u, v, tol, max_iter, tab, work, uv_out, point, xy_out, 
 
 @_njit
 def fast_support(F, rows, n, uv0, tol, max_iter, lk, mk, diag, sub, a, b, up, down):
-    """Active-set Gauss-map Newton for support points, row by row (objects._fast_support).
+    """Active-set Gauss-map Newton for support points, row by row (support._fast_support).
 
     Queries: row ``rows[i]`` of the coefficient table F [n_obj, p], unit direction n [k, 3],
     warm start uv0 [k, 2], angle tolerance ``tol`` (rad), ``max_iter`` Newton iterations; the
@@ -560,7 +560,7 @@ def support_scratch():
 def batch_support(n_raw, assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n,
                   slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol, max_iter,
                   lk, mk, diag, sub, a, b, up, down, s_all, n_all, bad_rows, bad_uv, bad_slot):
-    """The whole support query of a ShapeBatch (objects.ShapeBatch), row by row.
+    """The whole support query of a ShapeBatch (support.ShapeBatch), row by row.
 
     Row b of n_raw [B, 3] belongs to object assignment[b]: closed-form rows (``closed``: the
     ellipsoid a² n / √(n·a² n) with semi-axes ``axes``), else the warm-started harmonic solve

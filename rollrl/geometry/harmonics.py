@@ -70,6 +70,17 @@ def n_coefficients(degree: int) -> int:
     return (_check_degree(degree) + 1) ** 2
 
 
+def pad_coefficients(f: np.ndarray, degree: int) -> np.ndarray:
+    """Coefficients f [p'] zero-padded to degree N ≥ their own, [(N + 1)²].
+
+    >>> pad_coefficients(np.array([1.0, 2.0, 3.0, 4.0]), 2).tolist()
+    [1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    """
+    out = np.zeros(n_coefficients(degree))
+    out[: f.shape[0]] = f
+    return out
+
+
 def degree_from_count(count: int) -> int:
     """The degree N with (N + 1)² = ``count``; raises unless ``count`` is such a square.
 
