@@ -199,6 +199,44 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     assert env_config(SUITES["polyroll-test"], {"size": 0.04}).task.success_threshold == 0.01
     # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
     assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
+    # A typed own config resolves as its flat arguments do.
+    own = PlateRollConfig.from_kwargs(dt=0.3, shape_degree=2, world_shape=True)
+    assert env_config(roll, own) == env_config(roll, own.to_kwargs())
+
+
+def test_each_suite_is_its_envs_defaults_with_its_changes():
+    """The suites' configs: the defaults (written once, in the env configs) and their changes."""
+    from rollrl.envs import PlateRollMuJoCoEnv
+
+    want = {
+        "plateball-test": PlateBallConfig(),
+        "plateball-tight-test": PlateBallConfig.from_kwargs(max_steps=120,
+                                                            success_threshold=0.02),
+        "plateroll-test": PlateRollConfig.from_kwargs(split="test"),
+        "plateroll-test-wide": PlateRollConfig.from_kwargs(split="test", objects_per_family=128),
+        "plateroll-test-hard": PlateRollConfig.from_kwargs(object_set="hard", split="test",
+                                                           objects_per_family=64),
+        "plateroll-train": PlateRollConfig.from_kwargs(split="train"),
+        "plateroll-mujoco-test": PlateRollMuJoCoEnv.make_config(split="test"),
+        "polyroll-test": PolyRollConfig(split="test"),
+        "polyroll-train": PolyRollConfig(split="train"),
+    }
+    assert set(SUITES) == set(want)
+    for name, suite in SUITES.items():
+        assert suite.config == want[name], name
+        assert env_config(suite) == suite.config, name
+
+
+def test_a_suite_may_change_only_what_it_pins():
+    from rollrl.evaluation.suites import Suite
+
+    c = PlateBallConfig()
+    short = dataclasses.replace(c, task=dataclasses.replace(c.task, max_steps=7))
+    Suite("short", "rollrl/PlateBall-v0", short, ("task.max_steps",))
+    with pytest.raises(InvalidInputError, match=r"'short'.*not pinned"):
+        Suite("short", "rollrl/PlateBall-v0", short, ("task.dt",))
+    with pytest.raises(InvalidInputError, match="must be a PlateBallConfig"):
+        Suite("short", "rollrl/PlateBall-v0", PlateRollConfig(), ())
 
 
 def test_hard_weight_draws_hard_bodies_that_much_more_often():

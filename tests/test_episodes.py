@@ -44,11 +44,11 @@ def test_records_of_a_vector_env():
 
 def test_a_suite_env_runs_the_suites_episodes_in_order():
     suite = get_suite("plateball-test")
-    env = gym.make(suite.env_id, **suite.env_kwargs)
+    env = gym.make(suite.env_id, config=suite.config)
     source = SuiteEpisodes(env, suite, 3, None)
     obs = source.reset()
     seed, options = suite.episode(0)
-    ref = gym.make(suite.env_id, **suite.env_kwargs)
+    ref = gym.make(suite.env_id, config=suite.config)
     np.testing.assert_array_equal(obs[0], ref.reset(seed=seed, options=options)[0])
     records = run_episodes(lambda o, s, start: ([np.zeros(2, np.float32)], s), source, 3)
     for i, r in enumerate(records):  # episode i is the suite's episode i
@@ -57,7 +57,7 @@ def test_a_suite_env_runs_the_suites_episodes_in_order():
         np.testing.assert_allclose(r.initial_orientation, options["initial_orientation"],
                                    atol=1e-12)
         assert r.errors[0] == info["orientation_error"]
-        assert r.steps == suite.env_kwargs["max_steps"] and r.end == "time-out"
+        assert r.steps == suite.config.task.max_steps and r.end == "time-out"
     assert source.i == 3  # no fourth episode was started
 
 
@@ -67,7 +67,7 @@ def test_run_contender_equals_the_loop_on_the_suite(tmp_path):
     records = run_contender("random", suite, 2, {}, seed=3, progress=False)
     from rollrl.evaluation.contenders import RandomPolicy
 
-    env = gym.make(suite.env_id, **suite.env_kwargs)
+    env = gym.make(suite.env_id, config=suite.config)
     policy = RandomPolicy(env, 3)
     again = run_episodes(lambda o, s, start: ([policy.predict(o[0])[0]], s),
                          SuiteEpisodes(env, suite, 2, None), 2)
@@ -81,7 +81,7 @@ def test_a_suites_error_key_is_the_loops_error(name):
     """The suite's error_key (its tables' label) names what episode_error reads (the plate
     suites share PlateBall's info keys: one RollingCore)."""
     suite = SUITES[name]
-    env = gym.make(suite.env_id, **suite.env_kwargs)
+    env = gym.make(suite.env_id, config=suite.config)
     _, info = env.reset(seed=0)
     assert episode_error(info) == info[suite.error_key]
     env.close()

@@ -144,6 +144,7 @@ def test_checkpoint_errors_are_clear(tiny_config, tmp_path):
 
 
 def test_head_to_head_writes_the_results(tiny_config, tmp_path, monkeypatch):
+    from rollrl.envs import PlateBallConfig
     from rollrl.evaluation import evaluate
     from rollrl.evaluation.suites import SUITES, Suite
 
@@ -185,7 +186,8 @@ def test_head_to_head_writes_the_results(tiny_config, tmp_path, monkeypatch):
         == data["contenders"]["agent"]["final_error_median"]
     )
     # The config's eval.episodes (3) are for its own suite; another suite runs its own number.
-    monkeypatch.setitem(SUITES, "two", Suite("two", "rollrl/PlateBall-v0", {}, 2, 7, "two"))
+    two = Suite("two", "rollrl/PlateBall-v0", PlateBallConfig(), (), 2, 7, "two")
+    monkeypatch.setitem(SUITES, "two", two)
     other, _ = evaluate(checkpoint=run, suite="two", compare=[], out=tmp_path / "two",
                         progress=False)
     assert other["episodes"] == 2 and data["episodes"] == 3

@@ -243,8 +243,8 @@ def test_hard_set_and_suite():
                 or o.max_radius > HARD_SIZE[1])
     assert sum(aspect_ratio(o) >= HARD_ASPECT for o in hard) >= 20
     suite = SUITES["plateroll-test-hard"]
-    assert suite.episodes >= 200 and suite.env_kwargs["object_set"] == "hard"
-    assert suite.env_kwargs["split"] == "test"
+    assert suite.episodes >= 200 and suite.config.objects.object_set == "hard"
+    assert suite.config.objects.split == "test"
 
 
 # -- the asymmetric actor–critic -------------------------------------------------------------------

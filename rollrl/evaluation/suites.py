@@ -1,9 +1,10 @@
 """Named, seeded task suites: the same tasks for every contender and every run.
 
-A suite fixes the environment (id and the arguments that define the task), the number of
-episodes and, per episode i, the reset seed and options (initial and goal orientation drawn
-from ``numpy.random.default_rng([suite.seed, i])``, and for PlateRoll the held-out object
-``i mod n_objects`` of the test split).  Two runs of the same suite see the same tasks.
+A suite fixes the environment (id, and a typed config whose task-defining fields, ``pinned``,
+override a checkpoint's own), the number of episodes and, per episode i, the reset seed and
+options (initial and goal orientation drawn from ``numpy.random.default_rng([suite.seed, i])``,
+and for PlateRoll the held-out object ``i mod n_objects`` of the test split).  Two runs of the
+same suite see the same tasks.
 
 PolyRoll suites (:class:`PolyRollSuite`) give the part ``i mod n_objects`` and the reset seed,
 from which the env draws the start and the goal (a random walk of rolls); their error is the
@@ -13,13 +14,14 @@ task distance ``final_error`` in m (:class:`~rollrl.envs.poly_roll.PolyRollEnv`)
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from rollrl.envs import env_class
 from rollrl.envs.plate_ball import PlateBallConfig
-from rollrl.envs.plate_roll import PlateRollConfig
+from rollrl.envs.plate_roll import PlateRollConfig, PlateRollMuJoCoEnv
+from rollrl.envs.poly_roll import PolyRollConfig
 from rollrl.envs.task import EnvConfig
 from rollrl.errors import InvalidInputError
 from rollrl.geometry.so3 import matrix_to_quat, random_rotations
@@ -27,16 +29,24 @@ from rollrl.geometry.so3 import matrix_to_quat, random_rotations
 
 @dataclass(frozen=True)
 class Suite:
-    """A seeded task suite."""
+    """A seeded task suite.
+
+    Raises:
+        InvalidInputError: ``config`` is not the env's config, or differs from the env's
+            defaults in a field that is not pinned (a checkpoint's own value would replace it).
+    """
 
     name: str
     """Suite name (``--suite``)."""
     env_id: str
     """Gymnasium id."""
-    env_kwargs: dict = field(default_factory=dict)
-    """Arguments that define the task (they override a checkpoint's own env arguments: the
+    config: EnvConfig
+    """The suite's env: the env's defaults with the suite's changes (``dataclasses.replace``)."""
+    pinned: tuple[str, ...]
+    """The fields of ``config`` that define the task (``"task.dt"``, ``"radius"``: a component's
+    field or a plain option), which override a checkpoint's own (:meth:`env_config`): the
     plate suites fix the time limit, tolerance, goals and object set, whatever the agent was
-    trained on)."""
+    trained on."""
     episodes: int = 200
     """Default number of episodes."""
     seed: int = 0
@@ -49,6 +59,38 @@ class Suite:
     """Its unit (for tables and plots)."""
     recordable: bool = True
     """Whether ``--rerun`` can record its episodes (the plate envs)."""
+
+    def __post_init__(self):
+        own = env_class(self.env_id).make_config()
+        if not isinstance(self.config, type(own)):
+            raise InvalidInputError(f"suite {self.name!r}: config must be a "
+                                    f"{type(own).__name__}, got {type(self.config).__name__}")
+        if self.env_config(own) != self.config:
+            raise InvalidInputError(f"suite {self.name!r}: its config changes a field that is "
+                                    f"not pinned (pinned: {', '.join(self.pinned)})")
+
+    def env_config(self, own: EnvConfig | dict | None = None) -> EnvConfig:
+        """The config an episode of this suite runs: ``own`` with the pinned fields replaced.
+
+        Args:
+            own: a checkpoint's own env config, or its flat arguments (``env.kwargs``); None:
+                the env's defaults (then the result is ``config``).
+
+        Raises:
+            InvalidInputError: an unknown argument or a bad value in ``own`` (named).
+        """
+        cls = env_class(self.env_id)
+        own = cls.make_config(**(own or {})) if own is None or isinstance(own, dict) \
+            else cls.make_config(own)
+        changes: dict[str, dict] = {}
+        for path in self.pinned:
+            part, _, name = path.rpartition(".")
+            holder = getattr(self.config, part) if part else self.config
+            changes.setdefault(part, {})[name] = getattr(holder, name)
+        top = changes.pop("", {})
+        for part, values in changes.items():
+            top[part] = replace(getattr(own, part), **values)
+        return replace(own, **top)
 
     def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
         """(reset seed, reset options) of episode i."""
@@ -78,30 +120,39 @@ class PolyRollSuite(Suite):
                                           else {})
 
 
-def env_config(suite: Suite, env_kwargs: dict | None = None) -> EnvConfig:
-    """The typed config of the suite's env.
-
-    The suite's arguments override ``env_kwargs`` (a checkpoint's own).
+def env_config(suite: Suite, env_kwargs: EnvConfig | dict | None = None) -> EnvConfig:
+    """The typed config of the suite's env over a checkpoint's own (:meth:`Suite.env_config`).
 
     Raises:
         InvalidInputError: an unknown argument or a bad value (named).
     """
-    return env_class(suite.env_id).make_config(**{**(env_kwargs or {}), **suite.env_kwargs})
-
-
-def _defaults(config: EnvConfig, *names: str) -> dict:
-    """The flat arguments ``names`` of ``config`` (the env's defaults, written once there)."""
-    flat = config.to_kwargs()
-    return {k: flat[k] for k in names}
+    return suite.env_config(env_kwargs)
 
 
 # What defines a plate task (a checkpoint's own values are overridden, so every agent and
-# planner is judged on the same episodes, time limit and tolerance): the envs' defaults.
-_PLATE_TASK = ("dt", "max_speed", "goal_max_angle", "position_goal")
-_PLATEBALL = _defaults(PlateBallConfig(), *_PLATE_TASK, "radius", "max_steps",
-                       "success_threshold")
-_PLATEROLL = _defaults(PlateRollConfig(), *_PLATE_TASK, "max_steps", "success_threshold",
-                       "object_set", "objects_per_family", "hard_weight")
+# planner is judged on the same episodes, time limit and tolerance); the values are the envs'
+# defaults (written once, in their configs) unless a suite replaces them.
+_PLATE_TASK = tuple(f"task.{name}" for name in ("dt", "max_speed", "goal_max_angle",
+                                                 "position_goal", "max_steps",
+                                                 "success_threshold"))
+_PLATEBALL_PINNED = (*_PLATE_TASK, "radius")
+_OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight")
+_PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split")
+
+
+def _ball(**task) -> PlateBallConfig:
+    """The plate–ball's defaults with these task fields replaced."""
+    c = PlateBallConfig()
+    return replace(c, task=replace(c.task, **task))
+
+
+def _roll(config: PlateRollConfig | None = None, **objects) -> PlateRollConfig:
+    """PlateRoll's defaults (or ``config``) with these object-set fields replaced."""
+    c = PlateRollConfig() if config is None else config
+    return replace(c, objects=replace(c.objects, **objects))
+
+
+_MUJOCO = PlateRollMuJoCoEnv.make_config()
 
 SUITES: dict[str, Suite] = {
     s.name: s
@@ -109,7 +160,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateball-test",
             "rollrl/PlateBall-v0",
-            _PLATEBALL,
+            _ball(),
+            _PLATEBALL_PINNED,
             200,
             1001,
             "sphere r = 30 mm, start and goal uniform on SO(3), success < 0.1 rad",
@@ -117,7 +169,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateball-tight-test",
             "rollrl/PlateBall-v0",
-            {**_PLATEBALL, "max_steps": 120, "success_threshold": 0.02},
+            _ball(max_steps=120, success_threshold=0.02),
+            _PLATEBALL_PINNED,
             200,
             1002,
             "sphere, uniform SO(3) goals, success < 0.02 rad, 120 steps",
@@ -125,7 +178,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-test",
             "rollrl/PlateRoll-v0",
-            {**_PLATEROLL, "split": "test"},
+            _roll(split="test"),
+            _PLATEROLL_PINNED,
             200,
             2001,
             "held-out convex objects (test split), sensing observations, success < 0.1 rad",
@@ -133,7 +187,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-test-wide",
             "rollrl/PlateRoll-v0",
-            {**_PLATEROLL, "split": "test", "objects_per_family": 128},
+            _roll(split="test", objects_per_family=128),
+            _PLATEROLL_PINNED,
             384,
             2003,
             "384 held-out objects (the test stream at 128 per family; plateroll-test's 24 "
@@ -142,7 +197,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-test-hard",
             "rollrl/PlateRoll-v0",
-            {**_PLATEROLL, "object_set": "hard", "split": "test", "objects_per_family": 64},
+            _roll(object_set="hard", split="test", objects_per_family=64),
+            _PLATEROLL_PINNED,
             200,
             2004,
             "held-out bodies of the wide families' test stream (64 per family) that are hard: "
@@ -151,7 +207,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-train",
             "rollrl/PlateRoll-v0",
-            {**_PLATEROLL, "split": "train"},
+            _roll(split="train"),
+            _PLATEROLL_PINNED,
             200,
             2002,
             "training objects, sensing observations, success < 0.1 rad",
@@ -159,7 +216,8 @@ SUITES: dict[str, Suite] = {
         Suite(
             "plateroll-mujoco-test",
             "rollrl/PlateRollMuJoCo-v0",
-            {**_PLATEROLL, "split": "test"},
+            _roll(_MUJOCO, split="test"),
+            _PLATEROLL_PINNED,
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
@@ -167,7 +225,8 @@ SUITES: dict[str, Suite] = {
         PolyRollSuite(
             "polyroll-test",
             "rollrl/PolyRoll-v0",
-            {"split": "test"},
+            PolyRollConfig(split="test"),
+            ("split",),
             200,
             3001,
             "held-out polyhedral parts (a box, 8 irregular), goals 2–8 rolls away, D ≤ 0.25ℓ",
@@ -175,7 +234,8 @@ SUITES: dict[str, Suite] = {
         PolyRollSuite(
             "polyroll-train",
             "rollrl/PolyRoll-v0",
-            {"split": "train"},
+            PolyRollConfig(split="train"),
+            ("split",),
             200,
             3002,
             "training parts (cube, box, tetrahedron, octahedron, 24 irregular), D ≤ 0.25ℓ",
@@ -208,11 +268,15 @@ def object_suite(base: Suite, path) -> Suite:
             "PlateRoll suites (e.g. plateroll-test, plateroll-mujoco-test)"
         )
     bodies = load_objects(path)
-    kwargs = {k: v for k, v in base.env_kwargs.items()
-              if k not in ("object_set", "objects_per_family", "split")}
-    kwargs["objects"] = str(path)
+    # The file's bodies (all of them: a checkpoint's own split is dropped by eval.py) replace
+    # the set; the task and the hard-body weight stay base's.
+    pinned = (*(p for p in base.pinned if not p.startswith("objects.")),
+              "objects.hard_weight", "objects.objects")
+    default = env_class(base.env_id).make_config().objects
+    objects = replace(default, hard_weight=base.config.objects.hard_weight, objects=str(path))
     return dataclasses.replace(
-        base, name=f"{base.name}-{Path(path).stem}", env_kwargs=kwargs,
+        base, name=f"{base.name}-{Path(path).stem}", pinned=pinned,
+        config=replace(base.config, objects=objects),
         description=f"{base.description.split(',')[0]} tasks on the {len(bodies)} bodies of "
                     f"{Path(path).name}",
     )
