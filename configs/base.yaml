@@ -1,5 +1,7 @@
 # Shared PPO settings: the measured world-frame baseline of docs/design.md §5.2
 # (128 envs, n_steps 64, batch 2048, 10 epochs, lr 3e-4, gamma 0.98, MLP 128x128).
+# Pinned here on purpose although most equal the code's defaults (rollrl.training.config):
+# they are the experiments' recorded settings, which a change of a default must not move.
 name: base
 policy:
   net_arch: [128, 128]

@@ -4,12 +4,8 @@
 # PPO-from-scratch run at the same steps (metrics.csv of both).
 inherit: plateball_tight.yaml
 name: plateball-tight-imitation
-imitation:
+imitation:  # 64 envs, 20 epochs, batch 256, lr 1e-3: ImitationConfig's defaults
   demo_steps: 20000
-  n_envs: 64
   planner: {method: continuation, mode: replan, horizon_steps: 20, replan_every: 5}
-  epochs: 20
-  batch_size: 256
-  learning_rate: 1.0e-3
 train:
   total_timesteps: 1500000

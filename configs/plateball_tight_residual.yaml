@@ -9,7 +9,6 @@ env:
     planner: {method: continuation, mode: replan, horizon_steps: 20, replan_every: 5}
     residual: true
 ppo:
-  n_steps: 64
   batch_size: 1024
 train:
   total_timesteps: 300000

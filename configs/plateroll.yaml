@@ -1,17 +1,12 @@
 # Unknown convex objects, observed through F/T sensing and the streaming reconstructor only.
+# The task and the mixed object set are the env's defaults (rollrl.envs.plate_roll
+# PlateRollConfig: dt 0.15 s, 0.1 m/s, 100 steps, success < 0.1 rad), which the suites pin.
 inherit: base.yaml
 name: plateroll
 env:
   id: rollrl/PlateRoll-v0
   kwargs:
-    object_set: mixed
-    split: train
-    privileged: false
-    dt: 0.15
-    max_speed: 0.1
-    max_steps: 100
-    success_threshold: 0.1
+    split: train  # explicit: the training split (the suites evaluate on test)
 eval:
   suite: plateroll-test
-  episodes: 200
   compare: [continuation, continuation-reconstructed, continuation-replan, random]

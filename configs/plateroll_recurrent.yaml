@@ -5,7 +5,6 @@
 inherit: plateroll.yaml
 name: plateroll-recurrent
 policy:
-  recurrent: true
-  lstm_hidden_size: 64
+  recurrent: true  # lstm_hidden_size: 64, PolicyConfig's default
 train:
   total_timesteps: 2000000

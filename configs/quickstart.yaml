@@ -5,7 +5,6 @@ train:
   total_timesteps: 2000000
   eval_every: 1000000
   eval_episodes: 100
-  checkpoint_every: 1000000
 eval:
   episodes: 100
   compare: [continuation, random]

@@ -34,6 +34,57 @@ def test_every_shipped_config_loads():
         assert cfg.env.id.startswith("rollrl/")
 
 
+def _resolved(path):
+    """A config as it runs: the ExperimentConfig with env.kwargs as the env's typed config."""
+    from rollrl.envs import env_class
+
+    cfg = load_config(path, check_env=False)
+    typed = env_class(cfg.env.id).make_config(**cfg.env.kwargs)
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, kwargs={})), typed
+
+
+# Keys that restate a default on purpose: they name what the experiment is.
+_NAMING_KEYS = {("plateball.yaml", ("env", "id")), ("plateball.yaml", ("eval", "suite"))}
+
+
+def test_no_shipped_config_restates_a_default(tmp_path):
+    """Each line of a config changes what it resolves to (each default exists once, in the
+    code), except base.yaml's deliberate pins and the keys that name the experiment."""
+    import shutil
+
+    import yaml
+
+    shutil.copytree(CONFIGS, tmp_path / "configs")
+    restated = []
+    for path in sorted(CONFIGS.glob("*.yaml")):
+        if path.name == "base.yaml":
+            continue
+        data = yaml.safe_load(path.read_text())
+        want = _resolved(path)
+        leaves = [(k,) for k, v in data.items() if not isinstance(v, dict)]
+        leaves += [(k, sub) for k, v in data.items() if isinstance(v, dict) for sub in v
+                   if sub != "kwargs"]
+        leaves += [("env", "kwargs", sub) for sub in data.get("env", {}).get("kwargs", {})]
+        for leaf in leaves:
+            if leaf in (("inherit",), ("name",)) or (path.name, leaf) in _NAMING_KEYS:
+                continue
+            trimmed = yaml.safe_load(path.read_text())
+            holder = trimmed
+            for k in leaf[:-1]:
+                holder = holder[k]
+            del holder[leaf[-1]]
+            copy = tmp_path / "configs" / path.name
+            copy.write_text(yaml.safe_dump(trimmed))
+            try:
+                same = _resolved(copy) == want
+            except (ConfigError, InvalidInputError):  # needed (e.g. env.id): not a restatement
+                same = False
+            if same:
+                restated.append(f"{path.name}: {'.'.join(leaf)}")
+            copy.write_text(path.read_text())
+    assert restated == []
+
+
 def test_config_errors_name_the_key_and_the_file(tmp_path):
     cases = {
         "train:\n  totl_timesteps: 5\n": "unknown key train.totl_timesteps",
