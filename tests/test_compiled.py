@@ -125,22 +125,36 @@ def test_fast_support_matches_numpy(monkeypatch, start):
     assert np.all(angle[ok] < 2e-7)
 
 
-def test_shape_batch_queries_match_numpy(monkeypatch):
-    """The whole compiled query (closed forms, slots, symmetric rows, predictor, fallbacks)."""
-    objs = object_set("mixed", "train").objects
-    rng = np.random.default_rng(4)
-    B = 96
+def _batch_pair(name: str, seed: int, B: int = 96):
+    """Two ShapeBatch of the same B random bodies of set ``name`` (train), and the rng after."""
+    objs = object_set(name, "train").objects
+    rng = np.random.default_rng(seed)
     assign = rng.integers(0, len(objs), B)
-    fast, ref = ShapeBatch(objs, assign), ShapeBatch(objs, assign)
-    n = rng.standard_normal((B, 3))
-    for _ in range(6):  # cold, warm, repeated and antipodal queries along a rolling sequence
-        n = n + 0.03 * rng.standard_normal((B, 3))
-        for q in (n, -n, n):
+    return ShapeBatch(objs, assign), ShapeBatch(objs, assign), rng
+
+
+def _query_both(monkeypatch, fast, ref, rng, rounds: int, signs: tuple[int, ...]) -> None:
+    """Query ``fast`` (compiled) and ``ref`` (numpy) along a rolling sequence of directions.
+
+    Each round adds 0.03·N(0, I) to n and asks ``sign · n`` for each sign (cold, warm,
+    repeated and antipodal queries); the points must agree to round-off.
+    """
+    n = rng.standard_normal((fast.size, 3))
+    for _ in range(rounds):
+        n = n + 0.03 * rng.standard_normal((fast.size, 3))
+        for sign in signs:
+            q = sign * n
             s = fast.support_point(q)
             monkeypatch.setattr(compiled, "ENABLED", False)
             s_ref = ref.support_point(q)
             monkeypatch.setattr(compiled, "ENABLED", True)
             np.testing.assert_allclose(s, s_ref, rtol=0, atol=1e-14)
+
+
+def test_shape_batch_queries_match_numpy(monkeypatch):
+    """The whole compiled query (closed forms, slots, symmetric rows, predictor, fallbacks)."""
+    fast, ref, rng = _batch_pair("mixed", 4)
+    _query_both(monkeypatch, fast, ref, rng, 6, (1, -1, 1))
     np.testing.assert_array_equal(fast._slot_ok, ref._slot_ok)
     np.testing.assert_array_equal(fast._slot_pred, ref._slot_pred)
     np.testing.assert_allclose(fast._slot_uv, ref._slot_uv, rtol=0, atol=1e-12)
@@ -238,11 +252,7 @@ def test_plates_cf4_kernel_gives_up_and_restores_the_warm_starts():
 
 def test_mixed_degree_batch_is_served_by_the_kernel(monkeypatch):
     """The wide set (degrees 4 and 6) goes through one compiled query, equal to the numpy one."""
-    objs = object_set("wide", "train").objects
-    rng = np.random.default_rng(9)
-    B = 96
-    assign = rng.integers(0, len(objs), B)
-    fast, ref = ShapeBatch(objs, assign), ShapeBatch(objs, assign)
+    fast, ref, rng = _batch_pair("wide", 9)
     assert {4, 6} <= set(fast._degree.tolist())
     numpy_support = ShapeBatch._harmonic_support
     served_by_numpy = []
@@ -252,15 +262,7 @@ def test_mixed_degree_batch_is_served_by_the_kernel(monkeypatch):
         return numpy_support(self, *args)
 
     monkeypatch.setattr(ShapeBatch, "_harmonic_support", spy)
-    n = rng.standard_normal((B, 3))
-    for _ in range(4):
-        n = n + 0.03 * rng.standard_normal((B, 3))
-        for q in (n, -n):
-            s = fast.support_point(q)
-            monkeypatch.setattr(compiled, "ENABLED", False)
-            s_ref = ref.support_point(q)
-            monkeypatch.setattr(compiled, "ENABLED", True)
-            np.testing.assert_allclose(s, s_ref, rtol=0, atol=1e-14)
+    _query_both(monkeypatch, fast, ref, rng, 4, (1, -1))
     assert served_by_numpy and not any(served_by_numpy)  # only the reference took that path
     np.testing.assert_array_equal(fast._slot_ok, ref._slot_ok)
     np.testing.assert_allclose(fast._slot_uv, ref._slot_uv, rtol=0, atol=1e-12)

@@ -77,23 +77,13 @@ def test_placed_ellipsoid_map_is_the_body():
     assert np.median(wrong) > 3 * np.median(r)
 
 
-def test_innovation_statistic_is_the_mahalanobis_norm():
+def test_innovation_statistic_is_the_mahalanobis_norm(star_prior):
     """nis = r₀ᵀ S₀⁻¹ r₀, S₀ = J P Jᵀ + σ² I with J by central differences here (the filter
     uses forward ones): equal to the differences' error, ~1e-6 relative.  Per-row σ works as
     σ row by row."""
-    obj = object_set("star", "test")[0]
-    plates = Plates(obj.surface)
-    rng = np.random.default_rng(4)
     n = 6
-    x = plates.initial_state(matrix_to_quat(random_rotations(n, rng)))
-    R, o = plates.rotation(x), x[:, 9:12]
-    c1, c2 = plates.contacts(x)
-    f = np.tile(obj.coefficients, (n, 1))
-    Rp = exp_so3(rng.normal(0, 0.02, (n, 3))) @ R
-    op = o + rng.normal(0, 5e-4, (n, 3))
-    P = np.zeros((n, 6, 6))
-    P[:, :3, :3] = np.eye(3) * 0.03**2
-    P[:, 3:, 3:] = np.eye(3) * 1e-3**2
+    star = star_prior(n, 4, drift_sd=(0.02, 5e-4), prior_sd=(0.03, 1e-3))
+    f, Rp, op, P, c1, c2 = star.f, star.Rp, star.op, star.P, star.c1, star.c2
     sigma = np.array([1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 1e-2])
     res = correct_pose(f, Rp, op, P, c1, c2, sigma)
     h = 1e-6

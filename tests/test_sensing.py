@@ -228,7 +228,7 @@ def test_readings_integration_is_fourth_order_and_the_trapezoid_second():
     assert _readings_run(8, 4, True) < 0.1 * _readings_run(8, 4, False)
 
 
-def test_pose_correction_recovers_a_drifted_pose_on_an_exact_map():
+def test_pose_correction_recovers_a_drifted_pose_on_an_exact_map(star_prior):
     """The iterated EKF update against the truth, with the true shape as the map.
 
     A star body (degree 4, so its coefficients are the exact map) between the plates: at the true
@@ -237,26 +237,15 @@ def test_pose_correction_recovers_a_drifted_pose_on_an_exact_map():
     error in the Jacobian or the gain would push it away) and shrinks the covariance.  On a
     sphere the contacts do not see the rotation: it and its variance stay as they were.
     """
-    from rollrl.envs.objects import object_set
     from rollrl.geometry import Sphere, StarSurface
     from rollrl.geometry.so3 import exp_so3, rotation_angle_between
     from rollrl.sensing.correction import contact_residual, correct_pose
 
-    obj = object_set("star", "test")[0]
-    sys = Plates(obj.surface)
-    rng = np.random.default_rng(8)
-    n = 16
-    x = sys.initial_state(matrix_to_quat(random_rotations(n, rng)))
-    R, o = sys.rotation(x), x[:, 9:12]
-    c1, c2 = sys.contacts(x)
-    f = np.tile(obj.coefficients, (n, 1))
+    n, s_th, s_o = 16, 0.03, 1e-3
+    star = star_prior(n, 8, drift_sd=(s_th / np.sqrt(3), s_o / np.sqrt(3)), prior_sd=(s_th, s_o))
+    R, o, c1, c2, f = star.R, star.o, star.c1, star.c2, star.f
+    Rp, op, P, rng = star.Rp, star.op, star.P, star.rng
     assert np.abs(contact_residual(f, R, o, c1, c2)).max() < 1e-9
-    s_th, s_o = 0.03, 1e-3
-    Rp = exp_so3(rng.normal(0, s_th / np.sqrt(3), (n, 3))) @ R
-    op = o + rng.normal(0, s_o / np.sqrt(3), (n, 3))
-    P = np.zeros((n, 6, 6))
-    P[:, :3, :3] = np.eye(3) * s_th**2
-    P[:, 3:, 3:] = np.eye(3) * s_o**2
     res = correct_pose(f, Rp, op, P, c1, c2, sigma=1e-5)
     before = rotation_angle_between(Rp, R)
     after = rotation_angle_between(res.R, R)
