@@ -18,6 +18,12 @@ agent and each contender in it:
 4. with ``--planner N``, the true-shape continuation planner (privileged, as eval's
    ``continuation`` contender) on the first N episodes whose goal stands an elongated body up
    (|a_long·e_z| ≥ 0.8): can they be solved within the time limit at all?
+5. with ``--probe N`` (and ``--checkpoint``), the agent on N constructed episodes per cell on
+   the suite's elongated bodies: the body starts *upright* (a_long along ±e_z) or *lying*
+   (a_long horizontal), and the goal is the start turned by ``--probe-angle`` about the
+   vertical (*spin*: the contact axis, reachable only through loops of the plates, §3.10) or
+   about a random horizontal axis (*tilt*: first-order reachable).  Which end-game skill is
+   missing?  ``--probe-planner M`` runs the true-shape planner on the first M of each cell.
 
     .venv/bin/python benchmarks/diagnose_hard_failures.py \\
         checkpoints/ablations/plateroll-wide-seed0/eval-plateroll-test-hard \\
@@ -38,21 +44,9 @@ import numpy as np
 import yaml
 
 import rollrl  # noqa: F401  (registers the envs)
-from rollrl.envs.objects import aspect_ratio
+from rollrl.envs.objects import aspect_ratio, long_axis
 from rollrl.evaluation.suites import env_config, get_suite
-from rollrl.geometry.harmonics import degree_from_count, real_sph_harm, sphere_quadrature
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_matrix, quat_to_rotvec
-
-_Q = sphere_quadrature(16)
-
-
-def long_axis(obj) -> np.ndarray:
-    """Body-frame unit long axis: the top eigenvector of ∫ρ(d)² d dᵀ dS (quadrature)."""
-    f = obj.coefficients
-    rho = real_sph_harm(degree_from_count(f.shape[0]), _Q.u, _Q.v).value @ f
-    d = np.stack([np.cos(_Q.v) * np.cos(_Q.u), np.cos(_Q.v) * np.sin(_Q.u), np.sin(_Q.v)], -1)
-    M = np.einsum("g,gi,gj->ij", _Q.weight * rho**2, d, d)
-    return np.linalg.eigh(M)[1][:, -1]
 
 
 def _bins(values, success, edges, label):
@@ -75,6 +69,12 @@ def main() -> None:
     ap.add_argument("--planner", type=int, default=0, metavar="N",
                     help="run the true-shape continuation planner (privileged) on the first N "
                          "episodes whose goal stands an elongated body up (|a_long·e_z| ≥ 0.8)")
+    ap.add_argument("--probe", type=int, default=0, metavar="N",
+                    help="constructed upright/lying × spin/tilt episodes per cell (needs "
+                         "--checkpoint)")
+    ap.add_argument("--probe-angle", type=float, default=0.3, help="probe goal angle (rad)")
+    ap.add_argument("--probe-planner", type=int, default=0, metavar="M",
+                    help="the true-shape planner on the first M probe episodes of each cell")
     args = ap.parse_args()
 
     rows = list(csv.DictReader(open(args.eval_dir / "episodes.csv")))
@@ -92,6 +92,11 @@ def main() -> None:
     axis = {name: long_axis(o) for name, (_, o) in bodies.items()}
     aspect = {name: aspect_ratio(o) for name, (_, o) in bodies.items()}
     print(f"{args.eval_dir} (suite {suite_name}, {len(bodies)} bodies)")
+    if args.probe:
+        if args.checkpoint is None:
+            ap.error("--probe needs --checkpoint")
+        _probe(env, suite, args, axis, aspect)
+        return
     for contender in dict.fromkeys(r["contender"] for r in rows):
         rr = [r for r in rows if r["contender"] == contender]
         s = np.array([int(r["success"]) for r in rr])
@@ -154,6 +159,95 @@ def main() -> None:
             if misled:
                 print(f"  the estimate's error θ̂ against the true θ, worst over every step of "
                       f"these episodes: {max(misled):.2e} rad")
+
+
+def probe_tasks(axis, aspect, n, angle, min_aspect, seed=0):
+    """Constructed end-game tasks: {(start, goal): [(object index, q0, q_goal)] * n}.
+
+    start "upright": R₀ a_long = ±e_z; "lying": R₀ a_long horizontal; each with a uniform
+    turn about the vertical and (lying) about a_long.  goal "spin": R_g = Rot(e_z, ±angle) R₀;
+    "tilt": R_g = Rot(h, angle) R₀ with h a uniform horizontal unit vector.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    names = [k for k in axis if aspect[k] >= min_aspect]
+    index = {k: i for i, k in enumerate(axis)}
+    ez = np.array([0.0, 0.0, 1.0])
+    cells = {}
+    for start, goal in itertools.product(("upright", "lying"), ("spin", "tilt")):
+        tasks = []
+        for _ in range(n):
+            name = names[rng.integers(len(names))]
+            a = axis[name]
+            if start == "upright":
+                target = ez * rng.choice([-1.0, 1.0])
+                pre = Rotation.identity()
+            else:
+                phi = rng.uniform(0, 2 * np.pi)
+                target = np.array([np.cos(phi), np.sin(phi), 0.0])
+                pre = Rotation.from_rotvec(a * rng.uniform(0, 2 * np.pi))  # roll about a_long
+            R0 = Rotation.align_vectors([target], [a])[0] * pre
+            if start == "upright":
+                R0 = Rotation.from_rotvec(ez * rng.uniform(0, 2 * np.pi)) * R0
+            if goal == "spin":
+                turn = Rotation.from_rotvec(ez * angle * rng.choice([-1.0, 1.0]))
+            else:
+                psi = rng.uniform(0, 2 * np.pi)
+                turn = Rotation.from_rotvec(np.array([np.cos(psi), np.sin(psi), 0.0]) * angle)
+            q0, qg = R0.as_quat(scalar_first=True), (turn * R0).as_quat(scalar_first=True)
+            tasks.append((index[name], q0, qg))
+        cells[(start, goal)] = tasks
+    return cells
+
+
+def _run(env, policy, object_index, q0, qg, stateful=False):
+    obs, info = env.reset(seed=0, options={"object": object_index, "initial_orientation": q0,
+                                           "goal_orientation": qg})
+    done, steps, state, best = False, 0, None, np.inf
+    while not done:
+        if stateful:
+            action, state = policy.predict(obs, state=state,
+                                           episode_start=np.array([steps == 0]),
+                                           deterministic=True)
+        else:
+            action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        best = min(best, float(info["orientation_error"]))
+        steps += 1
+        done = terminated or truncated
+    return bool(info["is_success"]), float(info["orientation_error"]), best, steps
+
+
+def _probe(env, suite, args, axis, aspect) -> None:
+    """The agent (and optionally the true-shape planner) on the constructed end-game tasks."""
+    from rollrl.training.checkpoint import load_agent
+
+    agent = load_agent(args.checkpoint)
+    cells = probe_tasks(axis, aspect, args.probe, args.probe_angle, args.aspect)
+    planner_env = policy = None
+    if args.probe_planner:
+        from rollrl.evaluation.contenders import make_contender, spec
+
+        config = env_config(suite, {})
+        config = dataclasses.replace(config, observation=dataclasses.replace(
+            config.observation, privileged=spec("continuation").privileged))
+        planner_env = gym.make(suite.env_id, config=config)
+        policy = make_contender("continuation", planner_env)
+    print(f"probe: {args.probe} episodes per cell, goal {args.probe_angle} rad from the start, "
+          f"bodies of aspect ≥ {args.aspect}; success, median final θ, median nearest θ")
+    for (start, goal), tasks in cells.items():
+        res = np.array([_run(env, agent, *t) for t in tasks])
+        ok = res[:, 0]
+        line = (f"  {start:7s} {goal:4s}  agent {ok.mean():.2f} ± "
+                f"{np.sqrt(ok.mean() * (1 - ok.mean()) / len(ok)):.2f}  final "
+                f"{np.median(res[:, 1]):.3f}  nearest {np.median(res[:, 2]):.3f}")
+        if policy is not None:
+            pres = np.array([_run(planner_env, policy, *t, stateful=True)
+                             for t in tasks[: args.probe_planner]])
+            line += (f"  | planner {int(pres[:, 0].sum())}/{len(pres)}, median steps "
+                     f"{np.median(pres[:, 3]):.0f}")
+        print(line, flush=True)
 
 
 def _planner_on(suite, chosen) -> None:

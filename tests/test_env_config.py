@@ -25,6 +25,7 @@ from rollrl.envs.task import TaskConfig
 from rollrl.envs.vector import ENV_CLASSES, make_vec_env
 from rollrl.errors import InvalidInputError
 from rollrl.evaluation.suites import SUITES, env_config
+from rollrl.geometry.so3 import matrix_to_quat, quat_to_rotvec
 
 
 def _table_arguments(cls: type) -> set[str]:
@@ -101,6 +102,10 @@ def test_plateball_length_scale_follows_the_radius_unless_given():
                                                    "got 0.0"),
     ("rollrl/PlateRoll-v0", {"hard_weight": float("nan")}, "hard_weight .* got nan"),
     ("rollrl/PlateRoll-v0", {"hard_weight": "4"}, "hard_weight .* got '4'"),
+    ("rollrl/PlateRoll-v0", {"spin_fraction": 1.5}, r"spin_fraction must be a number in \[0, 1\], "
+     "got 1.5"),
+    ("rollrl/PlateBall-v0", {"spin_max_angle": 0.05}, r"spin_max_angle .* \(success_threshold = "
+     r"0.1, π\] rad, got 0.05"),
     ("rollrl/PlateRoll-v0", {"substeps": 0}, "substeps"),
     ("rollrl/PlateRoll-v0", {"sensor_noise": "loud"}, "sensor_noise"),
     ("rollrl/PlateRoll-v0", {"shape_degree": 11}, "shape_degree"),
@@ -199,6 +204,7 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     assert env_config(SUITES["polyroll-test"], {"size": 0.04}).task.success_threshold == 0.01
     # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
     assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
+    assert env_config(roll, {"spin_fraction": 0.3}).task.spin_fraction == 0.0  # and spin episodes
 
 
 def test_hard_weight_draws_hard_bodies_that_much_more_often():
@@ -228,6 +234,40 @@ def test_hard_weight_draws_hard_bodies_that_much_more_often():
     again = PlateRollEnv.build_core(B, object_set="wide", hard_weight=1.0)
     again.reset(np.arange(B))
     assert np.array_equal(core.physics.object_index, again.physics.object_index)
+
+
+def test_spin_episodes_stand_the_body_up_and_ask_for_a_turn_about_the_normal():
+    from rollrl.envs.objects import long_axis
+
+    B, f, max_angle = 512, 0.3, 0.5
+    core = PlateRollEnv.build_core(B, object_set="wide", spin_fraction=f, spin_max_angle=max_angle)
+    core.reset(np.arange(B))
+    R0 = core.physics.rotation()
+    a = np.array([long_axis(core.objects[i]) for i in core.physics.object_index])
+    upright = np.abs(np.einsum("bij,bj->bi", R0, a)[:, 2])
+    spin = upright > 1 - 1e-9
+    # A uniform start stands a body within 1e-9 of upright with probability ~1e-9.
+    assert abs(spin.mean() - f) < 5 * np.sqrt(f * (1 - f) / B)
+    E = np.einsum("bij,bkj->bik", core.R_goal, R0)  # R_g R0ᵀ: the asked world rotation
+    e = quat_to_rotvec(matrix_to_quat(E))
+    # A turn about e_z only, by success_threshold ≤ |ψ| ≤ spin_max_angle, both signs drawn.
+    assert np.abs(e[spin, :2]).max() < 1e-12
+    psi = e[spin, 2]
+    assert psi.min() < 0 < psi.max()
+    assert np.all((np.abs(psi) >= core.task.success_threshold) & (np.abs(psi) <= max_angle))
+    assert np.allclose(core.error[spin], np.abs(psi), atol=1e-12)
+    # The start is on the body: the physics holds exactly the orientation drawn.
+    assert np.allclose(core.R_start[spin], R0[spin], atol=1e-15)
+    # The other draws are those of an env without spin episodes (their own stream).
+    plain = PlateRollEnv.build_core(B, object_set="wide")
+    plain.reset(np.arange(B))
+    assert np.array_equal(plain.physics.object_index, core.physics.object_index)
+    assert np.array_equal(plain.R_start[~spin], core.R_start[~spin])
+    assert np.array_equal(plain.R_goal[~spin], core.R_goal[~spin])
+    # Explicit tasks (the suites' options) are never replaced.
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    core.reset(np.arange(B), [{"initial_orientation": q, "goal_orientation": q}] * B)
+    assert np.allclose(core.error, 0.0)
 
 
 def test_the_vector_envs_take_a_typed_config():

@@ -25,6 +25,9 @@ RESET_STREAM = 1
 """Stream of the reset distribution (orientations, goal, object choice)."""
 NOISE_STREAM = 2
 """Stream of the sensor noise (one sub-stream per step)."""
+SPIN_STREAM = 4
+"""Stream of the spin episodes' draws (TaskConfig.spin_fraction); its own, so that the other
+draws are the same with and without spin episodes.  (Noise streams are 2 + 16·reading.)"""
 
 
 def _mix(z: np.ndarray) -> np.ndarray:

@@ -528,6 +528,7 @@ class RollingCore:
                     f"object_weights must be {len(self.objects)} finite weights ≥ 0 with a "
                     f"positive sum, got {object_weights!r}")
             self._object_cdf = np.cumsum(w / w.sum())
+        self._long_axes = None  # [n, 3] body frame, computed for the first spin episodes
         self.privileged = privileged
         self.residual = residual
         self.sensing = (
@@ -768,6 +769,11 @@ class RollingCore:
         if task.goal_max_angle is not None:
             near = exp_so3(axis * (w[:, :1] * task.goal_max_angle)) @ R0
             R_goal = np.where(goal_given[:, None, None], R_goal, near)
+        if task.spin_fraction > 0:
+            chosen = [not ("initial_orientation" in o or "goal_orientation" in o)
+                      for o in checked]
+            R0, R_goal = self._spin_episodes(key, ep, obj, np.array(chosen), R0, R_goal)
+            q0 = matrix_to_quat(R0)
         goal_xy = xy0 + offset
         for i, o in enumerate(checked):
             if "goal_position" in o:
@@ -793,6 +799,37 @@ class RollingCore:
                                [self.planner_goal(int(r)) for r in rows],
                                [self.planner_model(int(r)) for r in rows])
             self.planner.act(rows, self.estimated_state(rows))
+
+    def _spin_episodes(self, key, ep, obj, free, R0, R_goal):
+        """(R₀, R_g) with the spin episodes of TaskConfig.spin_fraction drawn in (its doc).
+
+        Rows ``free`` (no explicit start or goal) become spin episodes with probability
+        spin_fraction: R₀ = Rot(e_z, φ) A, A the rotation taking the body's long axis a to
+        s·e_z (s = ±1) about a × e_z; R_g = Rot(e_z, ψ) R₀.
+        """
+        task = self.task
+        if self._long_axes is None:
+            from rollrl.envs.objects import long_axis
+
+            self._long_axes = np.array([long_axis(o) for o in self.objects])
+        u = _streams.uniform(key, ep, _streams.SPIN_STREAM, 5)
+        spin = free & (u[:, 0] < task.spin_fraction)
+        a = self._long_axes[obj]
+        target = np.zeros_like(a)
+        target[:, 2] = np.where(u[:, 1] < 0.5, 1.0, -1.0)
+        c = np.cross(a, target)  # |c| = sin of the angle between a and s·e_z
+        s, cos = np.linalg.norm(c, axis=1), np.sum(a * target, axis=1)
+        # a antiparallel to s·e_z (|c| = 0, cos < 0): half a turn about e_x, which is ⊥ e_z.
+        c = np.where((s < 1e-12)[:, None], np.array([1.0, 0.0, 0.0]),
+                     c / np.maximum(s, 1e-300)[:, None])
+        A = exp_so3(c * np.arctan2(s, cos)[:, None])
+        ez = np.array([0.0, 0.0, 1.0])
+        start = exp_so3(ez * (2 * np.pi * u[:, 2:3])) @ A
+        mag = task.success_threshold + (task.spin_max_angle - task.success_threshold) * u[:, 3]
+        psi = np.where(u[:, 4] < 0.5, mag, -mag)
+        goal = exp_so3(ez * psi[:, None]) @ start
+        return (np.where(spin[:, None, None], start, R0),
+                np.where(spin[:, None, None], goal, R_goal))
 
     def _noise_counter(self) -> np.ndarray:
         return (self.episode << np.uint64(24)) + self.t.astype(np.uint64)

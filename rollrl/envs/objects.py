@@ -58,6 +58,7 @@ from rollrl.errors import (
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface, compiled
 from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.harmonics import (
+    degree_from_count,
     harmonic_indices,
     n_coefficients,
     real_sph_harm,
@@ -199,6 +200,27 @@ def min_radius(obj: RollingObject) -> float:
     if obj.semi_axes is not None:
         return min(obj.semi_axes)
     return float(_grid_radius(obj).min())
+
+
+def long_axis(obj: RollingObject) -> np.ndarray:
+    """The body-frame unit long axis [3]: the top eigenvector of M = ∮ ρ(d)² d dᵀ dΩ.
+
+    M is the second moment of the radial function over directions (for an ellipsoid its
+    eigenvectors are the semi-axes, the largest first); quadrature of degree 16.  Its sign is
+    arbitrary.
+
+    Example:
+        >>> body = object_set("ellipsoids").objects[0]
+        >>> int(np.argmax(np.abs(long_axis(body)))) == int(np.argmax(body.semi_axes))
+        True
+    """
+    f = obj.coefficients
+    Y = real_sph_harm(degree_from_count(f.shape[0]), _MOMENT_Q.u, _MOMENT_Q.v).value
+    rho = Y @ f
+    d = np.stack([np.cos(_MOMENT_Q.v) * np.cos(_MOMENT_Q.u),
+                  np.cos(_MOMENT_Q.v) * np.sin(_MOMENT_Q.u), np.sin(_MOMENT_Q.v)], -1)
+    M = np.einsum("g,gi,gj->ij", _MOMENT_Q.weight * rho**2, d, d)
+    return np.linalg.eigh(M)[1][:, -1]
 
 
 def is_hard(obj: RollingObject) -> bool:
@@ -532,6 +554,7 @@ def _fast_support(surf: _RowHarmonics, n: np.ndarray, uv0: np.ndarray, tol: floa
     return uv, ok, points, frame_xy, inv_out
 
 
+_MOMENT_Q = sphere_quadrature(16)
 _ASPECT_GRID = sphere_quadrature(24)
 _ASPECT_Y = real_sph_harm(6, _ASPECT_GRID.u, _ASPECT_GRID.v).value  # [G, 49]: degrees ≤ 6
 _GRID = sphere_quadrature(12)

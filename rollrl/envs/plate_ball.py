@@ -115,6 +115,8 @@ class PlateBallEnv(RollingEnv):
     | `max_steps` | 80 | time limit, steps |
     | `success_threshold` | 0.1 | rad |
     | `goal_max_angle` | None | rad; None: goals uniform on SO(3) |
+    | `spin_fraction` | 0 | fraction of spin episodes: upright start, goal turned about e_z |
+    | `spin_max_angle` | 0.6 | rad; the largest turn of a spin episode |
     | `position_goal` | False | also ask for a lower-contact position |
     | `position_threshold` | 0.005 | m |
     | `goal_position_radius` | 0.03 | m |

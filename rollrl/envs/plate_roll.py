@@ -159,6 +159,7 @@ class PlateRollEnv(RollingEnv):
     | `privileged` | False | observe the ground truth instead of sensing |
     | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
+    | `spin_fraction`, `spin_max_angle` | 0, 0.6 | as `PlateBall-v0` (training only; suites pin 0) |
     | `goal_position_radius`, `reward`, `clock_periods` | | as `PlateBall-v0` |
     | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |

@@ -125,6 +125,15 @@ class TaskConfig:
     goal_max_angle: float | None = None
     """None: goal orientation uniform on SO(3); else the goal rotation ΔR_g has a uniform
     random axis and an angle uniform in [0, goal_max_angle] (rad)."""
+    spin_fraction: float = 0.0
+    """Fraction of *spin episodes* (a training distribution; suites pin 0): the body starts
+    standing on its long axis (:func:`~rollrl.envs.objects.long_axis` along ±e_z, turned
+    uniformly about e_z) and the goal is that start turned about the plates' normal e_z by ψ,
+    |ψ| uniform in [success_threshold, spin_max_angle], either sign.  No plate velocity turns
+    the body about the contact axis at first order (docs/design.md §3.10): only loops of the
+    plates do, the skill the agents lacked (docs/results.md, issue 13)."""
+    spin_max_angle: float = 0.6
+    """The largest |ψ| of a spin episode (rad)."""
     position_goal: bool = False
     """Also ask for a lower-contact position p_g (observed, rewarded, needed for success)."""
     position_threshold: float = 0.005
@@ -155,6 +164,15 @@ class TaskConfig:
             raise InvalidInputError(
                 f"success_threshold must be < π rad, got {self.success_threshold}"
             )
+        f = self.spin_fraction
+        if isinstance(f, bool) or not isinstance(f, int | float) or not 0 <= f <= 1:
+            raise InvalidInputError(f"spin_fraction must be a number in [0, 1], got {f!r}")
+        a = self.spin_max_angle
+        if isinstance(a, bool) or not isinstance(a, int | float) \
+                or not self.success_threshold < a <= np.pi:
+            raise InvalidInputError(
+                f"spin_max_angle must be a number in (success_threshold = "
+                f"{self.success_threshold}, π] rad, got {a!r}")
         if self.goal_max_angle is not None and not 0 < self.goal_max_angle <= np.pi:
             raise InvalidInputError(
                 f"goal_max_angle must be None or in (0, π] rad, got {self.goal_max_angle!r}"

@@ -97,7 +97,7 @@ def _defaults(config: EnvConfig, *names: str) -> dict:
 
 # What defines a plate task (a checkpoint's own values are overridden, so every agent and
 # planner is judged on the same episodes, time limit and tolerance): the envs' defaults.
-_PLATE_TASK = ("dt", "max_speed", "goal_max_angle", "position_goal")
+_PLATE_TASK = ("dt", "max_speed", "goal_max_angle", "position_goal", "spin_fraction")
 _PLATEBALL = _defaults(PlateBallConfig(), *_PLATE_TASK, "radius", "max_steps",
                        "success_threshold")
 _PLATEROLL = _defaults(PlateRollConfig(), *_PLATE_TASK, "max_steps", "success_threshold",
