@@ -8,6 +8,7 @@ Thin entry point; everything lives in :mod:`rollrl.evaluation`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -129,4 +130,14 @@ def _main(argv: list[str] | None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    if code == 130:
+        # Interrupted: the recording and any temporary output are deleted already and nothing
+        # is left to write, so leave without the libraries' exit hooks.  rerun's (rerun_shutdown:
+        # flush every recording stream, join its threads) is the one that waits on other
+        # threads; a CI run once saw this path not end within 60 s (not reproduced in 290
+        # tries on a loaded machine here).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

@@ -182,18 +182,25 @@ def test_cli_messages_and_exit_codes(run_copy, tmp_path, capsys):
     assert "not a previous output of eval.py" in capsys.readouterr().err
 
 
+def _terminal_ctrl_c() -> None:
+    """In the child before exec: Ctrl-C as in a terminal, even when the tests run in a
+    background job (started with SIGINT ignored, which a child inherits through exec) or
+    under a harness that blocks it (the signal mask is inherited too)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_ctrl_c_ends_with_one_line_and_leaves_no_output(tmp_path):
     _, out = _quick(tmp_path / "ev")  # a previous output, which must survive the interruption
     before = _snapshot(out)
     rrd = tmp_path / "episodes.rrd"
     proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "eval.py"), "--compare", "random", "--suite",
-         "plateball-test", "--episodes", "100000", "--out", str(out), "--rerun", str(rrd),
-         "--no-progress"],
+        # -X faulthandler: SIGABRT dumps every thread's stack (below, should it not end).
+        [sys.executable, "-X", "faulthandler", str(ROOT / "eval.py"), "--compare", "random",
+         "--suite", "plateball-test", "--episodes", "100000", "--out", str(out), "--rerun",
+         str(rrd), "--no-progress"],
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        # Ctrl-C as in a terminal, even when the tests run in a background job (started with
-        # SIGINT ignored, which a child inherits through exec).
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=_terminal_ctrl_c,
     )
     partial = tmp_path / "episodes.rrd.partial"  # the recording opens as the episodes start
     deadline = time.monotonic() + 120
@@ -201,7 +208,12 @@ def test_ctrl_c_ends_with_one_line_and_leaves_no_output(tmp_path):
         time.sleep(0.05)
     assert partial.exists(), proc.communicate(timeout=5)
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
+    try:
+        stdout, stderr = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        stdout, stderr = proc.communicate(timeout=30)
+        pytest.fail(f"eval.py did not end within 60 s of Ctrl-C; its stacks:\n{stderr[-8000:]}")
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines() == [
         "eval.py: interrupted; no results written (an existing --out is unchanged)"
