@@ -47,6 +47,7 @@ import numpy as np
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import Ellipsoid, Sphere, StarSurface
 from rollrl.geometry.harmonics import (
+    degree_from_count,
     harmonic_indices,
     n_coefficients,
     pad_coefficients,
@@ -158,6 +159,7 @@ def _wide_axes(rng: np.random.Generator) -> tuple[float, float, float] | None:
     return tuple(float(a) for a in axes)
 
 
+_MOMENT_Q = sphere_quadrature(16)
 _ASPECT_GRID = sphere_quadrature(24)
 _ASPECT_Y = real_sph_harm(6, _ASPECT_GRID.u, _ASPECT_GRID.v).value  # [G, 49]: degrees ≤ 6
 
@@ -180,6 +182,27 @@ def min_radius(obj: RollingObject) -> float:
     if obj.semi_axes is not None:
         return min(obj.semi_axes)
     return float(_grid_radius(obj).min())
+
+
+def long_axis(obj: RollingObject) -> np.ndarray:
+    """The body-frame unit long axis [3]: the top eigenvector of M = ∮ ρ(d)² d dᵀ dΩ.
+
+    M is the second moment of the radial function over directions (for an ellipsoid its
+    eigenvectors are the semi-axes, the largest first); quadrature of degree 16.  Its sign is
+    arbitrary.
+
+    Example:
+        >>> body = object_set("ellipsoids").objects[0]
+        >>> int(np.argmax(np.abs(long_axis(body)))) == int(np.argmax(body.semi_axes))
+        True
+    """
+    f = obj.coefficients
+    Y = real_sph_harm(degree_from_count(f.shape[0]), _MOMENT_Q.u, _MOMENT_Q.v).value
+    rho = Y @ f
+    d = np.stack([np.cos(_MOMENT_Q.v) * np.cos(_MOMENT_Q.u),
+                  np.cos(_MOMENT_Q.v) * np.sin(_MOMENT_Q.u), np.sin(_MOMENT_Q.v)], -1)
+    M = np.einsum("g,gi,gj->ij", _MOMENT_Q.weight * rho**2, d, d)
+    return np.linalg.eigh(M)[1][:, -1]
 
 
 def is_hard(obj: RollingObject) -> bool:
