@@ -22,6 +22,19 @@ outward normal n, the two halves of the correction's residual (:func:`contact_re
    true contacts in the estimate's frame.
 3. **The regularization λ**: the same fits at λ = 0 (least squares, minimum norm), 1e-7 (the
    env's default), 1e-5 and 1e-4, penalty D = diag([l(l+1)]²).
+
+   Both at the samples' own contacts (in-sample), and *held out* as the correction uses the
+   map: fitted from the first half of the episode's samples (true poses), evaluated at the
+   true contacts of the second half's steps ≥ 10 steps later whose body directions lie within
+   15° of a first-half sample (the correction's revisit rule).
+
+4. **The joint estimate** (:class:`~rollrl.reconstruction.joint.RollingSLAM`, which the
+   figures above point to: a degree-12 map, samples re-located with the updates), fed from the
+   same episodes at one reading per step: the rotation error against the true pose at the end
+   for dead reckoning; the joint estimate with its own map (degree 12 and 8, with and without
+   re-location); the same fed with the *true* poses (is the self-built map good enough not to
+   spoil a perfect estimate?); and against a known degree-12 map of the body (the filter
+   alone).  Also its cost per step (wall-clock, this machine).
 """
 
 from __future__ import annotations
@@ -38,7 +51,9 @@ from rollrl.envs import AnalyticPhysics, RollingCore, RollingObject, SensingConf
 from rollrl.envs.task import TaskConfig  # noqa: E402
 from rollrl.geometry import Ellipsoid, StarSurface  # noqa: E402
 from rollrl.geometry.harmonics import real_sph_harm  # noqa: E402
+from rollrl.geometry.so3 import rotation_angle_between  # noqa: E402
 from rollrl.reconstruction.harmonic_fit import penalty_weights  # noqa: E402
+from rollrl.reconstruction.joint import RollingSLAM  # noqa: E402
 from rollrl.sensing import noise_model  # noqa: E402
 from rollrl.sensing.correction import surface_residual_and_normal  # noqa: E402
 
@@ -171,6 +186,106 @@ def samples_and_lambda(rate: float, label: str, n_envs: int, steps: int) -> None
                 cells.append(f"{1e3 * np.median(rad[mask]):.2f} / {1e3 * np.median(nor[mask]):.2f}")
             name = "estimated pose" if which == "est" else "true pose"
             print(f"| {name} | {N} | " + " | ".join(cells) + " |", flush=True)
+    # Held out: the first half's true-pose samples, the revisited contacts of steps ≥ T/2 + 10.
+    half = T // 2
+    first = mask.copy()
+    first[:, 2 * half:] = False
+    pts = d["true"].reshape(B, 2 * T, 3)
+    q = pts / np.linalg.norm(pts, axis=-1, keepdims=True)
+    xd = x / np.linalg.norm(x, axis=-1, keepdims=True)
+    near = np.einsum("bmi,bki->bmk", xd, q) >= np.cos(np.deg2rad(15.0))
+    later = np.zeros_like(mask)
+    later[:, 2 * (half + 10):] = True
+    test = later & mask & np.any(near & first[:, None, :], axis=2)
+    print(f"held out: fit from steps < {half} (true poses), error at {test.sum()} revisited "
+          f"contacts of steps ≥ {half + 10} (mm), radial / ρ̄·normal, median / p90")
+    print("| N | " + " | ".join(f"λ = {lam:g}" for lam in LAMBDAS[1:]) + " |")
+    print("|---|" + "---|" * (len(LAMBDAS) - 1))
+    for N in (4, 8, 12):
+        cells = []
+        for lam in LAMBDAS[1:]:
+            rad, nor = map_error(fit(pts, first, N, lam), x, n)
+            cells.append(f"{1e3 * np.median(rad[test]):.2f} / {1e3 * np.median(nor[test]):.2f} "
+                         f"({1e3 * np.quantile(rad[test], .9):.2f} / "
+                         f"{1e3 * np.quantile(nor[test], .9):.2f})")
+        print(f"| {N} | " + " | ".join(cells) + " |", flush=True)
+
+
+JOINT_ROWS = {
+    "own map, degree 12, re-located": ("est", {}),
+    "own map, degree 12, not re-located": ("est", {"relocate": False}),
+    "own map, degree 8, σ ≥ 3 mm, re-located": ("est", {"degree": 8, "min_sigma": 3e-3}),
+    "own map, degree 12, fed the true poses": ("true", {}),
+    "own map, degree 8, σ ≥ 3 mm, fed the true poses": ("true", {"degree": 8, "min_sigma": 3e-3}),
+    "known degree-12 map (σ 1 mm)": ("known", {"revisit": 1}),
+}
+
+
+def joint(n_envs: int, steps: int, seed: int = 0) -> None:
+    """Part 4 of the module doc."""
+    import time
+
+    surface = Ellipsoid(CIGAR)
+    f6 = StarSurface.from_function(ellipsoid_rho(CIGAR), 6).coefficients.copy()
+    obj = RollingObject("cigar", "ellipsoids", surface, CIGAR, f6, max(CIGAR), True)
+    physics = AnalyticPhysics(n_envs, [obj])
+    core = RollingCore(TaskConfig(dt=DT, max_steps=steps + 1), physics, objects_named=True,
+                       privileged=False, sensing=SensingConfig(sensor_rate=1 / DT),
+                       shape_degree=4, sensor_noise=noise_model("nano17"))
+    rows = np.arange(n_envs)
+    core.seed(rows, seed + rows)
+    core.reset(rows)
+    s = core.sensing
+    R0 = physics.rotation().copy()
+    shift = physics.position() - s.pose.o
+
+    def truth():  # the true pose in the estimate's frame
+        Re = physics.rotation() @ np.swapaxes(R0, 1, 2)
+        return Re, physics.position() - np.einsum("bij,bj->bi", Re, shift)
+
+    def feed(which):
+        return truth() if which == "true" else (s.pose.R, s.pose.o)
+
+    est = {k: RollingSLAM(n_envs, steps, **kw) for k, (_, kw) in JOINT_ROWS.items()}
+    for k, e in est.items():
+        which = JOINT_ROWS[k][0]
+        e.reset(np.ones(n_envs, dtype=bool), *feed(which))
+        if which == "known":  # the L² fit of the placed body: x_est = R0 x_body + shift
+            def rho(u, v, b):
+                d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], -1)
+                M = R0[b] @ np.diag(1.0 / np.square(CIGAR)) @ R0[b].T
+                dMd = np.einsum("...i,ij,...j->...", d, M, d)
+                dMs = d @ (M @ shift[b])
+                return (dMs + np.sqrt(dMs**2 - dMd * (shift[b] @ M @ shift[b] - 1))) / dMd
+            e.f[:] = [StarSurface.from_function(lambda u, v, b=b: rho(u, v, b), 12).coefficients
+                      for b in rows]
+            e.has_map[:] = True
+            e.every = 10**9
+    cost = dict.fromkeys(est, 0.0)
+    env_cost = 0.0
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        count = s.stats.count.copy()
+        t0 = time.perf_counter()
+        core.step(rng.uniform(-1, 1, (n_envs, 2)))
+        env_cost += time.perf_counter() - t0
+        valid = (s.stats.count > count) & ~physics.singular()
+        for k, e in est.items():
+            t0 = time.perf_counter()
+            e.update(*feed(JOINT_ROWS[k][0]), s.upper, s.lower, valid)
+            cost[k] += time.perf_counter() - t0
+    Rt = truth()[0]
+    print(f"\n4. The joint estimate: cigar, one reading per step, {n_envs} episodes × {steps} "
+          "steps, Nano17; rotation error against the true pose at the end (rad)")
+    print(f"(the env's own step: {1e3 * env_cost / steps:.1f} ms for the {n_envs} sub-envs)")
+    print("| estimate | median | mean | max | updates | ms per step (all rows) |")
+    print("|---|---|---|---|---|---|")
+    e0 = rotation_angle_between(s.pose.R, Rt)
+    print(f"| dead reckoning | {np.median(e0):.3f} | {e0.mean():.3f} | {e0.max():.3f} | 0 | |")
+    for k, e in est.items():
+        err = rotation_angle_between(e.R, Rt)
+        print(f"| {k} | {np.median(err):.3f} | {err.mean():.3f} | {err.max():.3f} | "
+              f"{e.corrections.sum()} | {1e3 * cost[k] / steps:.1f} |", flush=True)
 
 
 def main() -> None:
@@ -181,6 +296,7 @@ def main() -> None:
     degree_floor()
     samples_and_lambda(1 / DT, "one reading per step", args.envs, args.steps)
     samples_and_lambda(200 / 3, "66.7 Hz (the default)", args.envs, args.steps)
+    joint(args.envs, args.steps)
 
 
 if __name__ == "__main__":
