@@ -26,7 +26,8 @@ outward normal n, the two halves of the correction's residual (:func:`contact_re
    Both at the samples' own contacts (in-sample), and *held out* as the correction uses the
    map: fitted from the first half of the episode's samples (true poses), evaluated at the
    true contacts of the second half's steps ≥ 10 steps later whose body directions lie within
-   15° of a first-half sample (the correction's revisit rule).
+   15° of a first-half sample (the correction's revisit rule); also with each sample's
+   normal (± the plate normal in the body frame) fitted as well (:func:`hermite_design`).
 
 4. **The joint estimate** (:class:`~rollrl.reconstruction.joint.RollingSLAM`, which the
    figures above point to: a degree-12 map, samples re-located with the updates), fed from the
@@ -53,7 +54,7 @@ from rollrl.geometry import Ellipsoid, StarSurface  # noqa: E402
 from rollrl.geometry.harmonics import real_sph_harm  # noqa: E402
 from rollrl.geometry.so3 import rotation_angle_between  # noqa: E402
 from rollrl.reconstruction.harmonic_fit import penalty_weights  # noqa: E402
-from rollrl.reconstruction.joint import RollingSLAM  # noqa: E402
+from rollrl.reconstruction.joint import RollingSLAM, hermite_design  # noqa: E402
 from rollrl.sensing import noise_model  # noqa: E402
 from rollrl.sensing.correction import surface_residual_and_normal  # noqa: E402
 
@@ -127,7 +128,7 @@ def record(rate: float, n_envs: int, steps: int, seed: int = 0) -> dict[str, np.
     R0 = physics.rotation().copy()
     shift = physics.position() - s.pose.o  # x_est = R0 x_body + shift
     rng = np.random.default_rng(seed)
-    est, tru, x, n, ok = [], [], [], [], []
+    est, tru, x, n, ok, n_est = [], [], [], [], [], []
     for _ in range(steps):
         count = s.stats.count.copy()
         core.step(rng.uniform(-1, 1, (n_envs, 2)))
@@ -142,8 +143,10 @@ def record(rate: float, n_envs: int, steps: int, seed: int = 0) -> dict[str, np.
         x.append(np.einsum("bji,bkj->bki", Re, ct - oe[:, None]))
         nz = np.einsum("bji,j->bi", Re, np.array([0.0, 0.0, 1.0]))
         n.append(np.stack([nz, -nz], axis=1))
+        nz = np.einsum("bji,j->bi", s.pose.R, np.array([0.0, 0.0, 1.0]))
+        n_est.append(np.stack([nz, -nz], axis=1))
     return {k: np.stack(v, axis=1) for k, v in
-            (("est", est), ("true", tru), ("x", x), ("n", n), ("ok", ok))}
+            (("est", est), ("true", tru), ("x", x), ("n", n), ("ok", ok), ("n_est", n_est))}
 
 
 def fit(points: np.ndarray, mask: np.ndarray, N: int, lam: float) -> np.ndarray:
@@ -161,6 +164,18 @@ def fit(points: np.ndarray, mask: np.ndarray, N: int, lam: float) -> np.ndarray:
             A = X[b].T @ X[b] + mask[b].sum() * lam * np.diag(penalty_weights(N))
             out.append(np.linalg.solve(A, X[b].T @ y[b]))
     return np.array(out)
+
+
+def fit_hermite(points, normals, mask, N: int, lam: float) -> np.ndarray:
+    """The fit of :func:`fit` with each sample's normal fitted too (:func:`hermite_design`)."""
+    X, y = hermite_design(points, normals, N)  # [B, m, 3, p], [B, m, 3]
+    X = X * mask[..., None, None]
+    y = y * mask[..., None]
+    B, m, _, p = X.shape
+    X, y = X.reshape(B, 3 * m, p), y.reshape(B, 3 * m)
+    A = np.einsum("bmi,bmj->bij", X, X) + (mask.sum(1) * lam)[:, None, None] * np.diag(
+        penalty_weights(N))
+    return np.linalg.solve(A, np.einsum("bmi,bm->bi", X, y)[..., None])[..., 0]
 
 
 def samples_and_lambda(rate: float, label: str, n_envs: int, steps: int) -> None:
@@ -201,22 +216,31 @@ def samples_and_lambda(rate: float, label: str, n_envs: int, steps: int) -> None
           f"contacts of steps ≥ {half + 10} (mm), radial / ρ̄·normal, median / p90")
     print("| N | " + " | ".join(f"λ = {lam:g}" for lam in LAMBDAS[1:]) + " |")
     print("|---|" + "---|" * (len(LAMBDAS) - 1))
-    for N in (4, 8, 12):
+    nt = d["n"].reshape(B, 2 * T, 3)
+    for N, hermite in ((4, False), (8, False), (12, False), (4, True), (8, True), (12, True)):
         cells = []
         for lam in LAMBDAS[1:]:
-            rad, nor = map_error(fit(pts, first, N, lam), x, n)
+            f = fit_hermite(pts, nt, first, N, lam) if hermite else fit(pts, first, N, lam)
+            rad, nor = map_error(f, x, n)
             cells.append(f"{1e3 * np.median(rad[test]):.2f} / {1e3 * np.median(nor[test]):.2f} "
                          f"({1e3 * np.quantile(rad[test], .9):.2f} / "
                          f"{1e3 * np.quantile(nor[test], .9):.2f})")
-        print(f"| {N} | " + " | ".join(cells) + " |", flush=True)
+        print(f"| {N}{' + normals' if hermite else ''} | " + " | ".join(cells) + " |",
+              flush=True)
 
 
+_LOOSE = {"weighted": False, "min_samples": 100, "lam": 1e-5, "min_sigma": 2e-3}
 JOINT_ROWS = {
-    "own map, degree 12, re-located": ("est", {}),
-    "own map, degree 12, not re-located": ("est", {"relocate": False}),
-    "own map, degree 8, σ ≥ 3 mm, re-located": ("est", {"degree": 8, "min_sigma": 3e-3}),
-    "own map, degree 12, fed the true poses": ("true", {}),
-    "own map, degree 8, σ ≥ 3 mm, fed the true poses": ("true", {"degree": 8, "min_sigma": 3e-3}),
+    "own map, radii only, re-located": ("est", {"normals": False}),
+    "own map (defaults), re-located": ("est", {}),
+    "own map (defaults), not re-located": ("est", {"relocate": False}),
+    "own map, unweighted, re-located": ("est", {"weighted": False}),
+    "own map, unweighted, not re-located": ("est", {"weighted": False, "relocate": False}),
+    "own map, unweighted, ≥ 100 samples, λ 1e-5, σ ≥ 2 mm, re-located": ("est", _LOOSE),
+    "the same, not re-located": ("est", _LOOSE | {"relocate": False}),
+    "own map (defaults), fed the true poses": ("true", {}),
+    "own map, unweighted, fed the true poses": ("true", {"weighted": False}),
+    "own map, unweighted, ≥ 100 samples, λ 1e-5, σ ≥ 2 mm, fed the true poses": ("true", _LOOSE),
     "known degree-12 map (σ 1 mm)": ("known", {"revisit": 1}),
 }
 

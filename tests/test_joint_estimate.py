@@ -19,9 +19,11 @@ from rollrl.envs import AnalyticPhysics, RollingCore, RollingObject, SensingConf
 from rollrl.envs.task import TaskConfig
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import Ellipsoid, StarSurface
+from rollrl.geometry.harmonics import real_sph_harm
 from rollrl.geometry.so3 import exp_so3, rotation_angle_between
-from rollrl.reconstruction.joint import RollingSLAM
+from rollrl.reconstruction.joint import RollingSLAM, hermite_design
 from rollrl.sensing import noise_model
+from rollrl.sensing.correction import surface_residual_and_normal
 
 DT = 0.15
 CIGAR = (0.0125, 0.015, 0.045)
@@ -87,6 +89,26 @@ def test_relocation_spreads_the_update_by_angle_rolled_in_each_steps_frame():
         ot = os_[tau] + want[3:]
         np.testing.assert_allclose(e.points[0, tau], (cs[tau] - ot) @ Rt, atol=1e-15)
     assert not np.allclose(a / a[t], np.arange(1, T) / (t + 1))  # w is not linear in τ here
+
+
+def test_hermite_rows_hold_on_a_band_limited_body_and_recover_it():
+    """On a random degree-3 star body the radius and normal rows (hermite_design) hold at its
+    surface points with the normal by central differences of F = |x| − ρ(x̂) (an independent
+    derivation; its error ≈ 1e-12 m here), and least squares on 12 points' rows recovers the 16
+    coefficients (36 equations; radii alone would need 16 well-spread points).  A flipped sign
+    or a missing 1/cos v in the derivative rows is off by ~1e-3 m."""
+    rng = np.random.default_rng(1)
+    f = np.concatenate([[0.03 * np.sqrt(4 * np.pi)], rng.normal(0, 1.5e-3, 15)])
+    d = rng.normal(size=(12, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    rho = real_sph_harm(3, np.arctan2(d[:, 1], d[:, 0]), np.arcsin(d[:, 2])).value @ f
+    x = rho[:, None] * d
+    _, N = surface_residual_and_normal(f[None], x[None])
+    X, y = hermite_design(x, N[0], 3)
+    assert np.abs(y[:, 1:]).max() > 5e-4  # the derivative rows are not trivially zero
+    np.testing.assert_allclose(np.einsum("mkp,p->mk", X, f), y, rtol=0, atol=1e-9)
+    sol = np.linalg.lstsq(X.reshape(-1, 16), y.reshape(-1), rcond=None)[0]
+    np.testing.assert_allclose(sol, f, rtol=0, atol=1e-8)
 
 
 def _placed_cigar(R0, shift, degree):

@@ -25,15 +25,25 @@ and a map ρ̂ of degree N (coefficients f [p]) in the estimate's frame.  Each s
    Every sample is then p_τ = R̃_τᵀ(c_τ − õ_τ) with its own corrected pose.
 4. **Map.**  Every ``every`` steps the map is refitted from the re-located samples at least
    ``revisit`` steps old (those of the last steps carry the current pose's drift and would pull
-   the update back towards it), by penalized least squares f = (XᵀX + nλD)⁻¹Xᵀy,
-   D = diag([l(l+1)]²) (docs/design.md §3.7); its measurement σ is the larger of ``min_sigma``
-   and the fit's RMS radial residual.
+   the update back towards it), by penalized least squares f = (XᵀWX + nλD)⁻¹XᵀWy,
+   D = diag([l(l+1)]²) (docs/design.md §3.7), each sample giving its radius and, by default,
+   its normal ± R̃_τᵀe_z (:func:`hermite_design`: three rows), weighted by how well its pose
+   was known when placed (``weighted``); its measurement σ is the larger of ``min_sigma`` and
+   the fit's RMS radial residual.
 
 Why (benchmarks/diagnose_map_error.py, docs/results.md *Pose correction*): on the
 12.5/15/45 mm cigar at one reading per step the env's degree-4 map is ≈ 2 mm (radial) and
-≈ 10 mm (ρ̄·normal) off at the contacts, of which samples located with the drifting pose
-(≈ 9 mm displaced) are most; with the true poses a degree-12 fit at λ = 1e-7 is 0.03 / 0.5 mm
-off, degree 4 still 0.7 / 4.8 mm.  So: a higher degree, and samples re-located.
+≈ 10 mm (ρ̄·normal) off at the contacts, most of it from samples located with the drifting pose
+(≈ 9 mm displaced); with the true poses a degree-12 fit at λ = 1e-7 is 0.03 / 0.5 mm off at its
+own samples but 1.2 / 4.9 mm (p90) at contacts that revisit them — two samples a step leave
+gaps between the paths — and 0.45 / 1.8 mm with the normals fitted as well.
+
+**What it does not do (measured, same script, part 4):** with its own map it does not beat
+dead reckoning in any variant measured (weighted: no update passes, the estimate is dead
+reckoning's; unweighted: worse, 0.49 rad mean against 0.35), and fed the *true* poses the
+unweighted variants pull a perfect estimate 0.07–0.35 rad off: the self-built map's error at
+revisited contacts is still of the order of σ, and updates every step accumulate its bias.
+Against a known degree-12 map the same filter cuts the drift (0.35 → 0.13 rad mean).
 
 Batched over B sub-envs: every operation is on [B, ...] arrays (the refit solves B p × p
 systems at once); a step costs O(B·T) for the re-location and, every ``every`` steps, the design
@@ -50,7 +60,35 @@ from rollrl.geometry.so3 import exp_so3, log_so3, rotation_angle_between
 from rollrl.reconstruction.harmonic_fit import penalty_weights
 from rollrl.sensing.correction import correct_pose
 
-__all__ = ["RollingSLAM"]
+__all__ = ["RollingSLAM", "hermite_design"]
+
+
+def hermite_design(points: np.ndarray, normals: np.ndarray, degree: int):
+    """Rows of ρ̂ = Σ f_k Y_k that fit a sample's radius *and* its surface normal, linear in f.
+
+    A contact gives a body point p (d = p/|p| at azimuth u, elevation v) and the outward normal
+    n there (± the plate normal).  With F(x) = |x| − ρ(x̂), ∇F ∝ d − (ρ_u/cos v · e_u + ρ_v e_v)/ρ
+    (e_u = (−sin u, cos u, 0), e_v = (−sin v cos u, −sin v sin u, cos v)), so n ∥ ∇F gives, at
+    ρ = |p|,
+
+        ρ(u, v) = |p|,   ρ_u / cos v = −|p| (n·e_u)/(n·d),   ρ_v = −|p| (n·e_v)/(n·d),
+
+    three equations in m.  points, normals [..., 3] -> (X [..., 3, p], y [..., 3]).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    r = np.linalg.norm(p, axis=-1)
+    u = np.arctan2(p[..., 1], p[..., 0])
+    v = np.arctan2(p[..., 2], np.hypot(p[..., 0], p[..., 1]))
+    Y = real_sph_harm(degree, u, v, derivatives=1)
+    d = p / r[..., None]
+    e_u = np.stack([-np.sin(u), np.cos(u), np.zeros_like(u)], axis=-1)
+    e_v = np.stack([-np.sin(v) * np.cos(u), -np.sin(v) * np.sin(u), np.cos(v)], axis=-1)
+    nd = np.sum(nrm * d, axis=-1)
+    X = np.stack([Y.value, Y.d_u / np.cos(v)[..., None], Y.d_v], axis=-2)
+    y = np.stack([r, -r * np.sum(nrm * e_u, axis=-1) / nd, -r * np.sum(nrm * e_v, axis=-1) / nd],
+                 axis=-1)
+    return X, y
 
 
 def _positive(name: str, value) -> float:
@@ -85,12 +123,16 @@ class RollingSLAM:
         radius: coverage radius of a sample's body direction (rad).
         relocate: re-locate the samples with the updates (False: each keeps the pose it had
             when taken — the ablation).
+        normals: fit each sample's normal too (:func:`hermite_design`; False: radii only).
+        weighted: weight a sample by σ²/(σ² + s²), σ = ``min_sigma``, s = σ_θ·ρ̄ + σ_o of the
+            pose when it was placed (False: all alike).
     """
 
     def __init__(self, n_envs: int, horizon: int, *, degree: int = 12, lam: float = 1e-7,
                  every: int = 5, revisit: int = 10, drift: float = 0.06, max_sigma: float = 0.1,
                  gate: float = 3.0, min_sigma: float = 1e-3, min_samples: int = 20,
-                 radius: float = float(np.deg2rad(15.0)), relocate: bool = True):
+                 radius: float = float(np.deg2rad(15.0)), relocate: bool = True,
+                 normals: bool = True, weighted: bool = True):
         self.n_envs = _count("n_envs", n_envs, 1)
         self.horizon = _count("horizon", horizon, 1)
         self.degree = _count("degree", degree, 0)
@@ -107,6 +149,8 @@ class RollingSLAM:
         self.min_sigma = _positive("min_sigma", min_sigma)
         self.cos_radius = float(np.cos(_positive("radius", radius)))
         self.relocate = bool(relocate)
+        self.normals = bool(normals)
+        self.weighted = bool(weighted)
         self._delta_D = penalty_weights(self.degree, 2.0)
         B, T = self.n_envs, self.horizon
         self.t = np.zeros(B, dtype=np.int64)  # steps taken this episode
@@ -276,18 +320,31 @@ class RollingSLAM:
         pts = self.points[rows].reshape(rows.size, 2 * T, 3)
         r = np.linalg.norm(pts, axis=-1)
         safe = np.where(mask[..., None], pts, np.array([1.0, 0.0, 0.0]))
-        u = np.arctan2(safe[..., 1], safe[..., 0])
-        v = np.arctan2(safe[..., 2], np.hypot(safe[..., 0], safe[..., 1]))
-        sd = np.repeat(self.spread[rows], 2, axis=1)
-        wt = np.where(mask, self.min_sigma**2 / (self.min_sigma**2 + sd**2), 0.0)
-        X = real_sph_harm(self.degree, u, v).value * np.sqrt(wt)[..., None]
-        y = np.where(mask, r, 0.0) * np.sqrt(wt)
+        if self.weighted:
+            sd = np.repeat(self.spread[rows], 2, axis=1)
+            wt = np.where(mask, self.min_sigma**2 / (self.min_sigma**2 + sd**2), 0.0)
+        else:
+            wt = mask.astype(np.float64)
+        if self.normals:  # each sample's normal: ± R̃_τᵀ e_z, the plates' normal
+            Rt = exp_so3(self.offset[rows, :, :3]) @ self.R_dr[rows]  # [n, T, 3, 3]
+            nz = np.stack([Rt[:, :, 2, :], -Rt[:, :, 2, :]], axis=2).reshape(rows.size, 2 * T, 3)
+            X, y = hermite_design(safe, nz, self.degree)  # [n, 2T, 3, p], [n, 2T, 3]
+            X = (X * np.sqrt(wt)[..., None, None]).reshape(rows.size, 6 * T, self.p)
+            y = (np.where(mask[..., None], y, 0.0) * np.sqrt(wt)[..., None]).reshape(
+                rows.size, 6 * T)
+        else:
+            u = np.arctan2(safe[..., 1], safe[..., 0])
+            v = np.arctan2(safe[..., 2], np.hypot(safe[..., 0], safe[..., 1]))
+            X = real_sph_harm(self.degree, u, v).value * np.sqrt(wt)[..., None]
+            y = np.where(mask, r, 0.0) * np.sqrt(wt)
         n = wt.sum(axis=1)
         A = np.einsum("nmi,nmj->nij", X, X) + (n * self.lam)[:, None, None] * np.diag(
             self._delta_D)
         A += (n <= 0)[:, None, None] * np.eye(self.p)  # an empty map stays zero
         f = np.linalg.solve(A, np.einsum("nmi,nm->ni", X, y)[..., None])[..., 0]
-        resid = np.where(mask, np.einsum("nmi,ni->nm", X, f) - y, 0.0)
+        resid = np.einsum("nmi,ni->nm", X, f) - y  # zero where the weight is
+        if self.normals:
+            resid = resid.reshape(rows.size, 2 * T, 3)[..., 0]  # the radial rows
         rms = np.sqrt(np.sum(resid**2, axis=1) / np.maximum(n, 1e-12))
         ready = n >= self.min_samples
         self.f[rows[ready]] = f[ready]
