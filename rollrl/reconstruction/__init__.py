@@ -13,6 +13,9 @@
   parameters (seed 001 eqs. 33–34), shared by the quadric fit and rollrl.dynamics.
 - :func:`shape_errors`: radial, Chamfer, normal, curvature, support and volume errors against a
   known surface.
+- :class:`RollingSLAM`, :func:`hermite_design`: pose and shape estimated together from dead
+  reckoning and located contacts (loop closures, samples re-located; experimental: it does not
+  beat dead reckoning with its own map, docs/results.md *Pose correction*).
 - :func:`export_mesh`, :func:`write_obj`, :func:`write_stl`, :func:`check_convexity`: meshes for
   MuJoCo and rerun, and the convexity gate.
 """
@@ -29,6 +32,7 @@ from rollrl.reconstruction.harmonic_fit import (
     fit_star_surface,
     penalty_weights,
 )
+from rollrl.reconstruction.joint import RollingSLAM, hermite_design
 from rollrl.reconstruction.least_squares import RecursiveLeastSquares
 from rollrl.reconstruction.metrics import ShapeErrors, shape_errors
 from rollrl.reconstruction.quadric import (
@@ -56,6 +60,7 @@ __all__ = [
     "ReconstructionWarning",
     "RecursiveLeastSquares",
     "RecursiveQuadricFit",
+    "RollingSLAM",
     "SHBatchSolution",
     "SHFit",
     "SHStatistics",
@@ -70,6 +75,7 @@ __all__ = [
     "fit_harmonics",
     "fit_quadric",
     "fit_star_surface",
+    "hermite_design",
     "penalty_weights",
     "quadric_features",
     "shape_errors",

@@ -328,6 +328,7 @@ class RollingSLAM:
         if self.normals:  # each sample's normal: ± R̃_τᵀ e_z, the plates' normal
             Rt = exp_so3(self.offset[rows, :, :3]) @ self.R_dr[rows]  # [n, T, 3, 3]
             nz = np.stack([Rt[:, :, 2, :], -Rt[:, :, 2, :]], axis=2).reshape(rows.size, 2 * T, 3)
+            nz = np.where(mask[..., None], nz, safe)  # unused buffer rows: a harmless sample
             X, y = hermite_design(safe, nz, self.degree)  # [n, 2T, 3, p], [n, 2T, 3]
             X = (X * np.sqrt(wt)[..., None, None]).reshape(rows.size, 6 * T, self.p)
             y = (np.where(mask[..., None], y, 0.0) * np.sqrt(wt)[..., None]).reshape(
