@@ -228,6 +228,58 @@ def test_readings_integration_is_fourth_order_and_the_trapezoid_second():
     assert _readings_run(8, 4, True) < 0.1 * _readings_run(8, 4, False)
 
 
+def test_readings_without_contact_are_held_whatever_they_hold():
+    """A reading without contact (NaN, as MuJoCo reports a lost contact) is not used.
+
+    The same readings with the lost one's values NaN or arbitrary give the same pose (a leak of
+    the invalid values into the integration changes it); the other rows are those of a call
+    without the loss; a NaN in a *valid* reading is an error that names the argument.
+    """
+    sys = Plates(Ellipsoid((0.0125, 0.015, 0.045)))
+    rng = np.random.default_rng(2)
+    B, k, h = 3, 6, 0.025
+    x = sys.initial_state(matrix_to_quat(random_rotations(B, rng)))
+    c1, c2 = sys.contacts(x)
+    ups, lows, vus = [], [], []
+    u = rng.uniform(-0.1, 0.1, (B, 2))
+    for _ in range(k):
+        g0 = x[:, 14].copy()
+        x = sys.step(x, u, h, 8)
+        a, b = sys.contacts(x)
+        ups.append(a)
+        lows.append(b)
+        vus.append(np.concatenate([u, ((x[:, 14] - g0) / h)[:, None]], axis=1))
+    up, low, vu = np.stack(ups, 1), np.stack(lows, 1), np.stack(vus, 1)
+    valid = np.ones((B, k), bool)
+    valid[1, 2] = False  # row 1 loses its contact at reading 2
+
+    def run(up_lost, low_lost):
+        est = PoseIntegrator(B)
+        est.reset(np.ones(B, bool), c1, c2)
+        U, L = up.copy(), low.copy()
+        U[1, 2], L[1, 2] = up_lost, low_lost
+        est.update_readings(U, L, valid, vu, np.zeros_like(vu), h)
+        return est.R.copy(), est.o.copy()
+
+    R_nan, o_nan = run(np.nan, np.nan)
+    R_junk, o_junk = run([1.0, -2.0, 3.0], [0.5, 0.5, -0.5])
+    assert np.all(np.isfinite(R_nan)) and np.all(np.isfinite(o_nan))
+    assert np.array_equal(R_nan, R_junk) and np.array_equal(o_nan, o_junk)
+    full = PoseIntegrator(B)
+    full.reset(np.ones(B, bool), c1, c2)
+    full.update_readings(up, low, np.ones((B, k), bool), vu, np.zeros_like(vu), h)
+    keep = [0, 2]
+    np.testing.assert_allclose(R_nan[keep], full.R[keep], rtol=0, atol=1e-15)
+    # Row 1 held its pose over the lost period: not the uninterrupted integration.
+    assert np.abs(R_nan[1] - full.R[1]).max() > 1e-8
+    bad = up.copy()
+    bad[0, 1] = np.nan
+    est = PoseIntegrator(B)
+    est.reset(np.ones(B, bool), c1, c2)
+    with pytest.raises(InvalidInputError, match="c_upper contains a non-finite value"):
+        est.update_readings(bad, low, valid, vu, np.zeros_like(vu), h)
+
+
 def test_pose_correction_recovers_a_drifted_pose_on_an_exact_map(star_prior):
     """The iterated EKF update against the truth, with the true shape as the map.
 

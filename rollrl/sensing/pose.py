@@ -170,9 +170,12 @@ class PoseIntegrator:
         Where a reading has no contact the pose is held over its period and the next valid
         reading restarts the integration, as in :meth:`update`.
         """
-        c1 = as_array("c_upper", c_upper)
-        c2 = as_array("c_lower", c_lower)
         valid = np.asarray(valid, dtype=bool)
+        # NaN marks a reading without contact (MuJoCo can lose one); anywhere else it is an
+        # error, named.  The readings without contact are never used (masks below).
+        lost = ~valid[..., None] if valid.shape == np.shape(c_upper)[:-1] else False
+        c1 = as_array("c_upper", np.where(lost & np.isnan(c_upper), 0.0, c_upper))
+        c2 = as_array("c_lower", np.where(lost & np.isnan(c_lower), 0.0, c_lower))
         vu = as_array("v_upper", v_upper)
         vl = as_array("v_lower", v_lower)
         if c1.ndim != 3 or c1.shape[0] != self.n_envs or c1.shape[2] != 3:
