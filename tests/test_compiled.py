@@ -298,3 +298,55 @@ def test_env_rollout_matches_numpy_on_every_physics_path(monkeypatch, kwargs):
     obs_ref, x_ref = rollout()
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(obs, obs_ref, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("doubling", [True, False])
+def test_plates_cf4_redoes_only_the_rows_that_need_the_generic_solve(monkeypatch, doubling):
+    """One row left to the generic support solve: only it takes the numpy path.
+
+    Row 0 holds an axis-aligned superellipsoid upright (n = e_z: its support point sits on the
+    pole of the chart) and barely moves, so every stage's solve starts within 1e-3 rad of the
+    pole and the fast solve gives it up; the other rows roll normally.  The mixed batch must
+    equal each row computed alone on the numpy path (its own ShapeBatch), to the round-off of
+    converged Newton iterates (1e-12, as above), and the kernel must have kept the other rows.
+    """
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+    from rollrl.kinematics import plates
+
+    objs = object_set("mixed", "train").objects
+    harm = [i for i, o in enumerate(objs) if o.semi_axes is None]
+    assert objs[harm[0]].name.startswith("superellipsoids/")
+    B = 8
+    assign = np.array(harm[:B])
+    rng = np.random.default_rng(0)
+    q = matrix_to_quat(random_rotations(B, rng))
+    q[0] = (1.0, 0.0, 0.0, 0.0)
+    u = rng.uniform(-0.1, 0.1, (B, 2))
+    u[0] = (1e-4, 0.0)
+    h = rng.uniform(0.005, 0.02, B)
+    system = plates.Plates(ShapeBatch(objs, assign), min_gap_ratio=0.05)
+    x = system.initial_state(q, np.zeros((B, 2)))
+    plates.KERNEL_COUNTS.clear()
+    fine, coarse, err = system._compiled_cf4(x, u, h, doubling)
+    counts = dict(plates.KERNEL_COUNTS)
+    assert counts.get("fallback_rows") == 1 and not counts.get("whole_calls")
+
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    for i in range(B):
+        alone = plates.Plates(ShapeBatch(objs, assign[i:i + 1]), min_gap_ratio=0.05)
+        xi = alone.initial_state(q[i:i + 1], np.zeros((1, 2)))
+        np.testing.assert_allclose(xi, x[i:i + 1], rtol=0, atol=1e-14)
+        if doubling:
+            ref, ref_coarse = alone._doubling_pair(xi, u[i:i + 1], h[i:i + 1])
+            np.testing.assert_allclose(coarse[i:i + 1], ref_coarse, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(err[i:i + 1], alone.doubling_error(ref, ref_coarse),
+                                       rtol=1e-9, atol=1e-16)
+        else:
+            ref = alone._fixed_steps(xi, u[i:i + 1], h[i:i + 1], 1)
+        np.testing.assert_allclose(fine[i:i + 1], ref, rtol=0, atol=1e-12)
+        # The warm starts left behind are the row's own (a solve written to the wrong row or
+        # not restored before the redo would show here).
+        np.testing.assert_array_equal(system.surface._slot_ok[i], alone.surface._slot_ok[0])
+        np.testing.assert_allclose(system.surface._slot_uv[i], alone.surface._slot_uv[0],
+                                   rtol=0, atol=1e-10)
+    assert np.abs(fine[1:] - x[1:]).max() > 1e-4  # the other rows rolled

@@ -262,13 +262,18 @@ class DriftlessSystem(ABC):
             θ(R_{h/2}, R_h)/(2ᵖ − 1) (module doc).  Without a rotation ε is the Euclidean
             distance of the two results over 2ᵖ − 1.
         """
+        fine, coarse = self._doubling_pair(x, u, h)
+        return fine, self.doubling_error(fine, coarse)
+
+    def _doubling_pair(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:
+        """The two results of a doubling trial: (two steps of h/2, one step of h), [B, S] each."""
         f = lambda y: self.velocity(y, u)  # noqa: E731
         half = 0.5 * np.asarray(h, dtype=np.float64)
         f0 = f(x)  # the first stage of both
         # The half steps first: iterative support solves warm-start from the nearest stage.
         fine = self._cf4(self._cf4(x, f, half, f0), f, half)
         coarse = self._cf4(x, f, h, f0)
-        return fine, self.doubling_error(fine, coarse)
+        return fine, coarse
 
     def doubling_error(self, fine: np.ndarray, coarse: np.ndarray) -> np.ndarray:
         """ε = θ(fine, coarse)/(2ᵖ − 1) [B]: the error estimate of ``fine`` (module doc)."""

@@ -24,7 +24,10 @@ p_top = (x, y, g) (3; g its height = the gap), the lower plate's offset p_bot = 
 
 from __future__ import annotations
 
+import copy
 import math
+import time
+from collections import Counter
 
 import numpy as np
 
@@ -37,6 +40,15 @@ from rollrl.geometry.surface import Surface
 from rollrl.kinematics.base import CF4_ORDER, DriftlessSystem
 
 _EZ = np.array([0.0, 0.0, 1.0])
+
+KERNEL_COUNTS: Counter = Counter()
+"""Diagnostics of the compiled plates step, summed over every :class:`Plates` in the process.
+
+``calls``, ``rows``: kernel calls and the rows they held; ``fallback_rows``: rows redone alone
+on the numpy path (a support solve left to the generic one); ``whole_calls``: calls handed
+back whole to the numpy path (the singularity rule); ``fallback_s``: wall seconds spent on both
+kinds of fallback.  Read and reset freely (``KERNEL_COUNTS.clear()``); nothing depends on it.
+"""
 
 
 class Plates(DriftlessSystem):
@@ -168,9 +180,14 @@ class Plates(DriftlessSystem):
         """CF4 steps of every row in one compiled call (:func:`_plates_cf4`), or None.
 
         None where the kernel does not apply (``compiled.ENABLED`` off, a surface without
-        ``kernel_support``, a moving lower plate) or gave up on a row (a support solve left to
-        the generic one, the singularity rule broken at a stage): the slots are then restored,
-        and the caller's numpy path repeats the call with the same queries.
+        ``kernel_support``, a moving lower plate).  A row the kernel gives up on because one of
+        its support solves is left to the generic solve is redone alone on the numpy path
+        (those rows' warm starts restored first, then the numpy model on a
+        :meth:`ShapeBatch.subset` of them, merged back): every other row keeps the kernel's
+        result.  A row that breaks the singularity rule at a stage (or whose numpy redo
+        raises) hands the whole call back: every slot is restored and None returned, so the
+        caller's numpy path repeats the call with the same queries and raises as before.
+        :data:`KERNEL_COUNTS` counts the calls, rows and fallbacks.
 
         Returns:
             (out [B, 17], coarse [B, 17], ε [B]): with ``doubling`` two steps of h/2, one of
@@ -191,10 +208,45 @@ class Plates(DriftlessSystem):
         out = np.empty_like(x)
         coarse = np.empty_like(x) if doubling else out
         err = np.empty(B)
-        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse, err):
-            self.surface.restore_slots(saved)
-            return None
+        status = np.zeros(B, dtype=np.int8)
+        KERNEL_COUNTS["calls"] += 1
+        KERNEL_COUNTS["rows"] += B
+        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse, err,
+                       status):
+            t0 = time.perf_counter()
+            bad = np.flatnonzero(status)
+            redone = (status[bad] == 1).all() and self._numpy_rows(
+                bad, saved, x, u, h, doubling, out, coarse, err)
+            KERNEL_COUNTS["fallback_s"] += time.perf_counter() - t0
+            if not redone:
+                self.surface.restore_slots(saved)
+                KERNEL_COUNTS["whole_calls"] += 1
+                return None
+            KERNEL_COUNTS["fallback_rows"] += bad.size
         return (out, coarse, err) if doubling else (out, None, None)
+
+    def _numpy_rows(self, rows, saved, x, u, h, doubling, out, coarse, err) -> bool:
+        """Redo ``rows`` of a kernel call on the numpy path, in place; False if it raised.
+
+        ``saved``: the slots before the call (those rows' are put back first, so the numpy
+        path sees the warm starts the whole-batch numpy path would have seen).
+        """
+        for a, b in zip(self.surface._slots(), saved, strict=True):
+            a[rows] = b[rows]
+        sub = copy.copy(self)
+        sub.surface = self.surface.subset(rows)
+        try:
+            if doubling:
+                fine, coarse_r = DriftlessSystem._doubling_pair(sub, x[rows], u[rows], h[rows])
+                err[rows] = DriftlessSystem.doubling_error(sub, fine, coarse_r)
+                coarse[rows] = coarse_r
+            else:
+                fine = DriftlessSystem._fixed_steps(sub, x[rows], u[rows], h[rows], 1)
+        except SingularConfigurationError:
+            return False
+        out[rows] = fine
+        self.surface.merge(rows, sub.surface)
+        return True
 
     def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`DriftlessSystem.doubling_step`, compiled on a ShapeBatch (same queries)."""
@@ -425,7 +477,7 @@ def _doubling_error(fine, coarse):
 @_njit
 def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degree, grid_pts,
                 grid_uv, slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
-                max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse, err):
+                max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse, err, status):
     """CF4 steps of ``Plates(ShapeBatch)``, row by row (the numpy path's stages and queries).
 
     x [B, 17], u [B, 2] (upper plate velocity), h [B] (s).  ``doubling``: two steps of h/2 into
@@ -436,9 +488,10 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     (slots updated in place).  With ``doubling``, err [B] gets the Richardson estimate of out.
 
     Returns:
-        0, or the number of rows not finished (a support solve left to the generic solve, or the
-        singularity rule broken at a stage): the caller then restores the slots and takes the
-        numpy path, which handles those rows.
+        The number of rows not finished: status [B] int8 is 1 for a row one of whose support
+        solves is left to the generic solve, 2 for a row that broke the singularity rule at a
+        stage (0 elsewhere).  Such a row stops there (out, coarse, err and its slots are then
+        partial); every other row is finished as usual (rows are independent).
     """
     batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
              slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
@@ -454,14 +507,18 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     query = np.empty(17)
     mid = np.empty(17)
     n_eval = 11 if doubling else 4
+    n_bad = 0
     for r in range(x.shape[0]):
         v0, v1, hr = u[r, 0], u[r, 1], h[r]
         half = 0.5 * hr
         query[:] = x[r]
         for e in range(n_eval):
-            if _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
-                                scratch, buf, fv):
-                return 1  # the caller redoes the whole call on the numpy path
+            code = _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
+                                    scratch, buf, fv)
+            if code:  # the caller redoes this row on the numpy path
+                status[r] = code
+                n_bad += 1
+                break
             if not doubling:
                 _cf4_stage(e, hr, fv, x[r], st, E, xi, query, out[r])
             elif e < 4:  # the first half step, from x
@@ -476,6 +533,6 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
                     _cf4_stage(0, hr, f0, x[r], st, E, xi, query, coarse[r])
             else:
                 _cf4_stage(e - 7, hr, fv, x[r], st, E, xi, query, coarse[r])
-        if doubling:
+        if doubling and status[r] == 0:
             err[r] = _doubling_error(out[r], coarse[r])
-    return 0
+    return n_bad
