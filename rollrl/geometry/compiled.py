@@ -24,6 +24,11 @@ path to round-off; ``tests/test_compiled.py`` compares them.  Why compiled: at d
 jet is a few hundred flops, so the numpy path is dominated by the fixed cost of its ~70 array
 calls per Newton iteration (≈ 20 k calls per env step), not by arithmetic.
 
+Compile time (the kernels compile once per fresh clone, then load from the cache): the kernels
+avoid slice assignment between arrays (``a[:] = b``), which numba lowers with broadcasting
+checks and an error path whose message formatting compiles a dozen string functions; small
+copies are written as loops, iterates swap their scratch arrays.
+
 Selection: :data:`ENABLED` (from the environment variable ``ROLLRL_COMPILED``; ``0`` selects
 the pure-numpy reference path everywhere).  The kernels compile on first use and are cached on
 disk (``cache=True``), so later processes and subprocess workers load them in well under a
@@ -411,11 +416,12 @@ def _solve_row(f, N, ni, u, v, tol, max_iter, tab, work, uv_out, point, xy_out, 
         if not (err_t < err) or abs(math.cos(v)) < _POLE_MARGIN:
             alive = False
             break
-        jet[:] = jet_t
-        frame[:] = frame_t
-        M[:] = M_t
-        K[:] = K_t
-        T[:] = T_t
+        # The trial becomes the iterate: swap the scratch arrays (no slice copies).
+        jet, jet_t = jet_t, jet
+        frame, frame_t = frame_t, frame
+        M, M_t = M_t, M
+        K, K_t = K_t, K
+        T, T_t = T_t, T
         err = err_t
     if alive and not converged:  # after the last iteration
         _inverse_km(K, M, inv)
@@ -425,7 +431,9 @@ def _solve_row(f, N, ni, u, v, tol, max_iter, tab, work, uv_out, point, xy_out, 
             point[j] = jet[0, j]
             xy_out[0, j] = frame[j, 0]
             xy_out[1, j] = frame[j, 1]
-        inv_out[:] = inv
+        for i in range(2):
+            for j in range(2):
+                inv_out[i, j] = inv[i, j]
     return converged
 
 
@@ -531,8 +539,10 @@ def support_row(r, x0, x1, x2, batch, tol, max_iter, tab, work, scratch, s_out, 
                 d_best = dot
                 g_best = g
         u0, v0 = grid_uv[g_best, 0], grid_uv[g_best, 1]
-    xy[:] = 0.0
-    inv[:] = 0.0
+    for j in range(3):
+        xy[0, j] = 0.0
+        xy[1, j] = 0.0
+    inv[0, 0], inv[0, 1], inv[1, 0], inv[1, 1] = 0.0, 0.0, 0.0, 0.0
     if not _solve_row(F[obj], degree[obj], ni, u0, v0, tol, max_iter, tab, work, uv, pt, xy,
                       inv):
         uv0[0], uv0[1] = u0, v0
@@ -543,8 +553,11 @@ def support_row(r, x0, x1, x2, batch, tol, max_iter, tab, work, scratch, s_out, 
         slot_s[r, slot, j] = pt[j]
     slot_uv[r, slot, 0], slot_uv[r, slot, 1] = uv[0], uv[1]
     slot_ok[r, slot] = True
-    slot_xy[r, slot] = xy
-    slot_inv[r, slot] = inv
+    for i in range(2):
+        for j in range(3):
+            slot_xy[r, slot, i, j] = xy[i, j]
+        for j in range(2):
+            slot_inv[r, slot, i, j] = inv[i, j]
     slot_pred[r, slot] = True
     return -1
 

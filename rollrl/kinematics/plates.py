@@ -410,7 +410,8 @@ def _cf4_stage(j, h, fv, base, st, E, xi, query, out):
             F1[i] = h * fv[i]
             xi[i] = 0.5 * F1[i]
         _exp_retract(base, xi, Y2, E)
-        query[:] = Y2
+        for i in range(17):
+            query[i] = Y2[i]
     elif j == 1:
         for i in range(11):
             F2[i] = h * fv[i]
@@ -511,7 +512,8 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     for r in range(x.shape[0]):
         v0, v1, hr = u[r, 0], u[r, 1], h[r]
         half = 0.5 * hr
-        query[:] = x[r]
+        for i in range(17):
+            query[i] = x[r, i]
         for e in range(n_eval):
             code = _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
                                     scratch, buf, fv)
@@ -519,20 +521,29 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
                 status[r] = code
                 n_bad += 1
                 break
-            if not doubling:
-                _cf4_stage(e, hr, fv, x[r], st, E, xi, query, out[r])
-            elif e < 4:  # the first half step, from x
-                if e == 0:
-                    f0[:] = fv
-                _cf4_stage(e, half, fv, x[r], st, E, xi, query, mid)
-                if e == 3:
-                    query[:] = mid
-            elif e < 8:  # the second half step, from its end
-                _cf4_stage(e - 4, half, fv, mid, st, E, xi, query, out[r])
-                if e == 7:  # the full step starts from x with the velocity there
-                    _cf4_stage(0, hr, f0, x[r], st, E, xi, query, coarse[r])
-            else:
-                _cf4_stage(e - 7, hr, fv, x[r], st, E, xi, query, coarse[r])
+            if doubling and e == 0:  # the full step's first stage, used after the half steps
+                for i in range(11):
+                    f0[i] = fv[i]
+            # The stage(s) this velocity feeds, through one call site of the inlined stage:
+            # plain step: stage e from x; doubling: the first half step (e < 4, from x), the
+            # second (e < 8, from its start, mid), then the full step from x (at e = 7 its
+            # stage 0, with f0, after the second half step's last stage).
+            for c in range(2 if doubling and e == 7 else 1):
+                vel, base, target, hs = fv, x[r], out[r], hr
+                if not doubling:
+                    j = e
+                elif e < 4:
+                    j, hs, target = e, half, mid
+                elif e < 8 and c == 0:
+                    j, hs, base = e - 4, half, mid
+                elif c == 1:
+                    j, vel, target = 0, f0, coarse[r]
+                else:
+                    j, target = e - 7, coarse[r]
+                _cf4_stage(j, hs, vel, base, st, E, xi, query, target)
+            if doubling and e == 3:  # the second half step starts from the first's end
+                for i in range(17):
+                    query[i] = mid[i]
         if doubling and status[r] == 0:
             err[r] = _doubling_error(out[r], coarse[r])
     return n_bad
