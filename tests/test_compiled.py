@@ -220,15 +220,18 @@ def test_plates_cf4_kernel_matches_numpy(monkeypatch, name):
 
 
 def test_plates_cf4_kernel_gives_up_and_restores_the_warm_starts():
-    """A stage that breaks the singularity rule: the kernel hands back, the numpy path raises."""
+    """A stage that breaks the singularity rule: the whole call goes back to the numpy path."""
     from rollrl.errors import SingularConfigurationError
+    from rollrl.kinematics import plates
     from rollrl.kinematics.plates import Plates
 
     fast, _, x, rng = _plates_pair("mixed", 16, 8)
     strict = Plates(fast.surface, min_gap_ratio=0.999)  # every contact axis is "singular"
     before = strict.surface.save_slots()
     u, h = rng.uniform(-0.1, 0.1, (16, 2)), np.full(16, 0.01)
+    plates.KERNEL_COUNTS.clear()
     assert strict._compiled_cf4(x, u, h, True) is None
+    assert plates.KERNEL_COUNTS["whole_calls"] == 1 and not plates.KERNEL_COUNTS["fallback_rows"]
     for a, b in zip(strict.surface.save_slots(), before, strict=True):
         np.testing.assert_array_equal(a, b)
     with pytest.raises(SingularConfigurationError):
