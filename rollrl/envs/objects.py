@@ -690,10 +690,16 @@ class ShapeBatch(Surface):
         """A copy of every row's warm starts, for :meth:`restore_slots`."""
         return tuple(a.copy() for a in self._slots())
 
-    def restore_slots(self, saved: tuple[np.ndarray, ...]) -> None:
-        """Put back the warm starts of :meth:`save_slots` (in place: kernels hold the arrays)."""
+    def restore_slots(self, saved: tuple[np.ndarray, ...], rows=None) -> None:
+        """Put back the warm starts of :meth:`save_slots` (in place: kernels hold the arrays).
+
+        ``rows``: only those rows (int [k]); None: every row.
+        """
         for a, b in zip(self._slots(), saved, strict=True):
-            a[...] = b
+            if rows is None:
+                a[...] = b
+            else:
+                a[rows] = b[rows]
 
     # -- Surface ----------------------------------------------------------------------------------
     def jet(self, uv):

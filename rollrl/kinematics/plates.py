@@ -231,8 +231,7 @@ class Plates(DriftlessSystem):
         ``saved``: the slots before the call (those rows' are put back first, so the numpy
         path sees the warm starts the whole-batch numpy path would have seen).
         """
-        for a, b in zip(self.surface._slots(), saved, strict=True):
-            a[rows] = b[rows]
+        self.surface.restore_slots(saved, rows)
         sub = copy.copy(self)
         sub.surface = self.surface.subset(rows)
         try:
