@@ -50,13 +50,11 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
 
 
 def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = False):
-    kwargs = dict(env_kwargs)
-    if spec(contender).name != "agent":
+    config = env_config(suite, env_kwargs)
+    if spec(contender).name != "agent" and hasattr(config, "planner"):
         # The checkpoint's in-env planner (a residual agent's) belongs to the agent only: a
         # planner or baseline contender must drive the plates alone, not a residual on it.
-        kwargs.pop("planner", None)
-        kwargs.pop("residual", None)
-    config = env_config(suite, kwargs)
+        config = replace(config, planner=None, residual=False)
     render_kwargs = {"render_mode": "rgb_array"} if render else {}
     if isinstance(config, PlateRollConfig):
         # The agent sees what it was trained on; a privileged contender sees the truth.
