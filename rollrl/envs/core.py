@@ -158,6 +158,7 @@ class RollingCore:
         self.prev_position_error = np.zeros(B)
         self.travel = np.zeros(B)
         self.last_action = np.zeros((B, 2))
+        self.slipped = np.zeros(B, dtype=bool)  # friction_limit broken since the reset
         self.error = np.zeros(B)
         self.est_error = np.zeros(B)
         # Planner cost-to-go shaping (rollrl.envs.cost_to_go): the mean radius of every body.
@@ -374,6 +375,7 @@ class RollingCore:
         self.t[rows] = 0
         self.travel[rows] = 0.0
         self.last_action[rows] = 0.0
+        self.slipped[rows] = False
         if self.sensing is not None:
             self.sensing.reset(rows, self.physics, self.key, self._noise_counter())
         self._errors(rows)
@@ -555,12 +557,15 @@ class RollingCore:
         a = self.check_action(action)
         if self.residual:
             a = np.clip(a + self.planner.action, -1.0, 1.0)
-        was_singular = self.physics.singular()
+        was_singular = self._stopped()
         v = a * task.max_speed * ~was_singular[:, None]
         self._advance(v)
         self.travel += np.linalg.norm(v, axis=1) * task.dt
         self.last_action = a
-        singular = self.physics.singular()
+        if task.friction_limit is not None:
+            c_top, c_bot = self.physics.contacts()
+            self.slipped |= contact_axis_ratio(c_top, c_bot, strict=False) > task.friction_limit
+        singular = self._stopped()
         self._errors()
         pos_err = self._position_error()
         success = self.error < task.success_threshold
@@ -590,6 +595,10 @@ class RollingCore:
         info = self.info(success, singular, terms, pos_err)
         return reward, terminated, truncated, info
 
+    def _stopped(self) -> np.ndarray:
+        """Sub-envs ended by the singularity rule or by ``friction_limit``, bool [B]."""
+        return self.physics.singular() | self.slipped
+
     def _advance(self, v: np.ndarray) -> None:
         """Move the plates at v [B, 2] for one control step; sense at the sensor's rate.
 
@@ -614,7 +623,7 @@ class RollingCore:
             success = self.error < self.task.success_threshold
             if self.task.position_goal:
                 success &= self._position_error() < self.task.position_threshold
-            singular = self.physics.singular()
+            singular = self._stopped()
             pos_err = self._position_error()
         c_top, c_bot = self.physics.contacts()
         info = {

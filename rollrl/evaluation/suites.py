@@ -134,7 +134,8 @@ def env_config(suite: Suite, env_kwargs: EnvConfig | dict | None = None) -> EnvC
 # defaults (written once, in their configs) unless a suite replaces them.
 _PLATE_TASK = tuple(f"task.{name}" for name in ("dt", "max_speed", "goal_max_angle",
                                                  "position_goal", "max_steps",
-                                                 "success_threshold", "spin_fraction"))
+                                                 "success_threshold", "spin_fraction",
+                                                 "friction_limit"))
 _PLATEBALL_PINNED = (*_PLATE_TASK, "radius")
 _OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight")
 _PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split")

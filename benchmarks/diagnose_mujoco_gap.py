@@ -1,0 +1,247 @@
+"""Why PlateRoll agents lose success in MuJoCo (issue 13 item 4): figures from replayed episodes.
+
+For each agent (a run folder, its mean action), the first ``--episodes`` tasks of
+``plateroll-mujoco-test`` (the tasks of ``plateroll-test``: same seeds, bodies and goals) run
+three ways:
+
+1. **MuJoCo, closed loop** (the suite's episode): per control step the action a and its change
+   Δa (a₀ = 0: the plate starts at rest), the friction ratio |d_xy|/d_z of MuJoCo's contact
+   axis d = c_top − c_bot after every sensor period (what the contacts must transmit
+   tangentially per unit of normal force: the two-force body of docs/design.md §3.7 slips
+   where it exceeds μ; the model's μ is ``MuJoCoGripperConfig.friction[0]``), the slip path at
+   both contacts and the physics steps without a contact (``MuJoCoGripper.slip_since_reset``),
+   and the sensing estimate's drift: the angle between R̂ (the estimate's rotation since the
+   start) and MuJoCo's true R R₀ᵀ, per radian rolled.  A "singular" end is split into its
+   cause: a lost contact (the plate without a MuJoCo contact), the d_z/|d| rule, or a
+   diverged simulation.
+2. **Analytic, open loop**: MuJoCo's action sequence replayed in ``PlateRoll-v0`` from the same
+   start; the angle between the two true orientations after each step, per radian rolled
+   (does the analytic model differ from MuJoCo's for these actions?).
+3. **Analytic, closed loop** (the ``plateroll-test`` episode): success, and the largest friction
+   ratio the agent drives the body to in the physics it was trained in (which has no friction
+   limit).
+
+Options to test a cause (diagnosis only; the suites and the env's defaults are untouched):
+``--friction MU`` sets the sliding friction of the MuJoCo model, ``--carriage-mass KG`` the
+upper plate's carriage mass.
+
+    .venv/bin/python benchmarks/diagnose_mujoco_gap.py checkpoints/plateroll-seed0 \\
+        checkpoints/ablations/plateroll-wide-spin-clock-seed0 --episodes 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from collections import Counter
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import rollrl  # noqa: F401  (registers the envs)
+from rollrl.dynamics.plates_forces import contact_axis_ratio
+from rollrl.envs.mujoco_config import MuJoCoGripperConfig
+from rollrl.evaluation.suites import env_config, get_suite
+from rollrl.geometry.so3 import matrix_to_quat
+from rollrl.training.checkpoint import load_agent
+
+
+def angle(R: np.ndarray) -> float:
+    """Geodesic angle of a rotation [3, 3] (rad)."""
+    q = matrix_to_quat(R[None])[0]
+    return float(2.0 * np.arctan2(np.linalg.norm(q[1:]), abs(q[0])))
+
+
+def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None):
+    """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task)."""
+    suite = get_suite(suite_name)
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    kwargs = {k: v for k, v in cfg["env"]["kwargs"].items() if k != "split"}
+    env = gym.make(suite.env_id, config=env_config(suite, kwargs))
+    if mujoco_config is not None:  # before the first reset builds a model
+        env.unwrapped.core.physics.config = mujoco_config
+    return env, suite
+
+
+def mujoco_episode(env, suite, agent, i: int) -> dict:
+    """Episode i of the MuJoCo suite, closed loop, with the per-step figures of the module doc."""
+    core = env.unwrapped.core
+    phys = core.physics
+    ratios: list[float] = []
+    step = phys.step
+
+    def traced(v, dt):  # every sensor period: the friction ratio of MuJoCo's contacts after it
+        step(v, dt)
+        if not phys.singular()[0]:
+            top, bottom = phys.contacts()
+            ratios.append(float(contact_axis_ratio(top[0], bottom[0], strict=False)))
+
+    phys.step = traced
+    try:
+        seed, options = suite.episode(i, len(core.objects))
+        obs, info = env.reset(seed=seed, options=options)
+        sim = phys._sim(0, int(phys.object_index[0]))
+        R0 = phys.rotation()[0]
+        actions, drift, rolled = [], [], 0.0
+        step_ratio = [float(info["friction_ratio"])]  # at the start, then per step
+        R_prev = R0
+        done = False
+        while not done:
+            n0 = len(ratios)
+            a, _ = agent.predict(obs, deterministic=True)
+            a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+            obs, _, terminated, truncated, info = env.step(a)
+            actions.append(a)
+            step_ratio.append(max(ratios[n0:], default=np.inf))  # inf: no contact seen
+            R = phys.rotation()[0]
+            rolled += angle(R @ R_prev.T)
+            R_prev = R
+            drift.append(angle(core.sensing.pose.R[0].T @ (R @ R0.T)))
+            done = terminated or truncated
+    finally:
+        phys.step = step
+    slip = sim.slip_since_reset
+    end = "success" if info["is_success"] else "time-out"
+    if info["singular"]:
+        con = sim.contacts()
+        if not sim._is_reset:
+            end = "singular: diverged"
+        elif con.upper.count == 0 or con.lower.count == 0:
+            end = "singular: lost " + ("upper" if con.upper.count == 0 else "lower") + " contact"
+        else:
+            end = "singular: d_z rule"
+    return {
+        "end": end, "success": bool(info["is_success"]), "actions": np.array(actions),
+        "ratio": np.array(step_ratio), "drift": np.array(drift), "rolled": rolled,
+        "travel": float(info["plate_travel"]), "slip_path": slip.path.copy(),
+        "lost_steps": slip.lost_contact_steps, "seed": seed, "options": options,
+        "R0": R0, "R_end": phys.rotation()[0],
+    }
+
+
+def analytic_replay(env, ep: dict) -> tuple[float, float]:
+    """(angle between MuJoCo's and the analytic true orientation at the end, rad rolled there).
+
+    The analytic env starts as the MuJoCo episode (same seed and options) and takes its actions
+    open loop, through the core (no time limit or termination), until the MuJoCo episode ended.
+    """
+    core = env.unwrapped.core
+    env.reset(seed=ep["seed"], options=ep["options"])
+    for a in ep["actions"]:
+        core.step(a[None])
+        if core.physics.singular()[0]:
+            return np.nan, np.nan
+    R = core.physics.rotation()[0]
+    return angle(R @ ep["R_end"].T), angle(ep["R_end"] @ ep["R0"].T)
+
+
+def analytic_episode(env, suite, agent, i: int) -> dict:
+    """Episode i of plateroll-test (analytic), closed loop: success, friction ratios, actions."""
+    core = env.unwrapped.core
+    seed, options = suite.episode(i, len(core.objects))
+    obs, info = env.reset(seed=seed, options=options)
+    actions, ratios = [], []
+    done = False
+    while not done:
+        a, _ = agent.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(a)
+        actions.append(np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0))
+        ratios.append(float(info["friction_ratio"]))
+        done = terminated or truncated
+    return {"success": bool(info["is_success"]), "ratio": np.array(ratios),
+            "actions": np.array(actions), "object": core.objects[core.physics.object_index[0]]}
+
+
+def action_stats(episodes: list[dict]) -> str:
+    a = np.concatenate([e["actions"] for e in episodes])
+    da = np.concatenate([np.diff(np.vstack([np.zeros(2), e["actions"]]), axis=0)
+                         for e in episodes])
+    return (f"|a| mean {np.linalg.norm(a, axis=1).mean():.2f}, |Δa| mean "
+            f"{np.linalg.norm(da, axis=1).mean():.2f} (p90 "
+            f"{np.percentile(np.linalg.norm(da, axis=1), 90):.2f}), full speed (max |a_i| ≥ "
+            f"0.99) {np.mean(np.abs(a).max(axis=1) >= 0.99):.2f} of {len(a)} steps")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", type=Path, nargs="+", help="agent run folders")
+    ap.add_argument("--episodes", type=int, default=50, help="first N tasks of the suite")
+    ap.add_argument("--friction", type=float, default=None, help="MuJoCo's sliding μ (test)")
+    ap.add_argument("--carriage-mass", type=float, default=None, help="carriage mass, kg (test)")
+    ap.add_argument("--analytic-episodes", type=int, default=None,
+                    help="tasks for the analytic runs (default --episodes; 0: none)")
+    args = ap.parse_args()
+    mj_config = MuJoCoGripperConfig()
+    if args.friction is not None:
+        mj_config = dataclasses.replace(mj_config, friction=(args.friction,
+                                                             *mj_config.friction[1:]))
+    if args.carriage_mass is not None:
+        mj_config = dataclasses.replace(mj_config, carriage_mass=args.carriage_mass)
+    mu = mj_config.friction[0]
+    print(f"MuJoCo μ = {mu:g}, carriage mass {mj_config.carriage_mass:g} kg; first "
+          f"{args.episodes} tasks of plateroll-mujoco-test / plateroll-test")
+    for run in args.runs:
+        t0 = time.perf_counter()
+        agent = load_agent(run)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config)
+        mj = []
+        for i in range(args.episodes):
+            e = mujoco_episode(env_m, suite_m, agent, i)
+            r = e["ratio"]
+            print(f"  episode {i:2d} {e['end']:28s} steps {len(r) - 1:3d}, friction ratio at the "
+                  f"start {r[0]:.2f}, largest {r[np.isfinite(r)].max():.2f}", flush=True)
+            mj.append(e)
+        s = np.array([e["success"] for e in mj])
+        print(f"\n{run}: MuJoCo success {s.mean():.3f} ± "
+              f"{np.sqrt(s.mean() * (1 - s.mean()) / len(s)):.3f} "
+              f"({time.perf_counter() - t0:.0f} s)")
+        print("  ends: " + ", ".join(f"{k} {v}" for k, v in Counter(e["end"] for e in mj)
+                                     .most_common()))
+        lost = np.array([e["lost_steps"] > 0 for e in mj])
+        print(f"  episodes with a contact-free physics step {lost.sum()} of {len(mj)}")
+        top = np.array([e["ratio"][np.isfinite(e["ratio"])].max() for e in mj])
+        cut = 0.9 * mu
+        print(f"  largest friction ratio |d_xy|/d_z per episode: median {np.median(top):.2f}; "
+              f"episodes reaching {cut:.2g} (0.9 μ) {np.sum(top >= cut)}, of them lost a "
+              f"contact {np.sum((top >= cut) & lost)}; lost a contact below it "
+              f"{np.sum((top < cut) & lost)}")
+        ok = [e for e in mj if e["lost_steps"] == 0]
+        path = np.array([e["slip_path"].sum() for e in ok])
+        travel = np.array([e["travel"] for e in ok])
+        print(f"  slip (episodes without a lost contact, n={len(ok)}): path at both contacts "
+              f"median {1e6 * np.median(path):.1f} µm, per m of plate travel "
+              f"{1e6 * np.sum(path) / max(np.sum(travel), 1e-12):.1f} µm/m")
+        rolled = np.array([e["rolled"] for e in mj])
+        drift = np.array([e["drift"][-1] for e in mj])
+        print(f"  estimate drift |R̂ vs R R₀ᵀ| at the end: median {np.median(drift):.4f} rad, "
+              f"max {drift.max():.4f}; per rad rolled {drift.sum() / rolled.sum():.2%}")
+        print("  actions in MuJoCo: " + action_stats(mj))
+        n_a = args.episodes if args.analytic_episodes is None else args.analytic_episodes
+        if n_a == 0:
+            continue
+        env_a, suite_a = make_env("plateroll-test", run)
+        rep = np.array([analytic_replay(env_a, e) for e in mj[:n_a]])
+        good = np.isfinite(rep[:, 0])
+        print(f"  MuJoCo against the analytic replay of its actions (n={good.sum()}): final "
+              f"orientation apart median {np.median(rep[good, 0]):.4f} rad, p90 "
+              f"{np.percentile(rep[good, 0], 90):.4f}; per rad rolled "
+              f"{rep[good, 0].sum() / rep[good, 1].sum():.2%}")
+        an = [analytic_episode(env_a, suite_a, agent, i) for i in range(n_a)]
+        sa = np.array([e["success"] for e in an])
+        atop = np.array([e["ratio"].max() for e in an])
+        print(f"  analytic closed loop: success {sa.mean():.3f}; largest friction ratio per "
+              f"episode median {np.median(atop):.2f}, episodes above μ {np.sum(atop > mu)}, "
+              f"above 0.9 μ {np.sum(atop >= cut)}; steps above 0.9 μ "
+              f"{np.mean(np.concatenate([e['ratio'] for e in an]) >= cut):.3f}")
+        print("  actions analytic: " + action_stats(an))
+        both = sa & ~s[:n_a]
+        print(f"  analytic success lost in MuJoCo: {both.sum()} episodes; of them the analytic "
+              f"run reached 0.9 μ in {np.sum(both & (atop >= cut))}")
+        print(f"  ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
