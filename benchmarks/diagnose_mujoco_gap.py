@@ -165,10 +165,39 @@ def action_stats(episodes: list[dict]) -> str:
             f"0.99) {np.mean(np.abs(a).max(axis=1) >= 0.99):.2f} of {len(a)} steps")
 
 
+def _mujoco_figures(run: Path, mj: list[dict], mu: float, t0: float) -> None:
+    s = np.array([e["success"] for e in mj])
+    print(f"\n{run}: MuJoCo success {s.mean():.3f} ± "
+          f"{np.sqrt(s.mean() * (1 - s.mean()) / len(s)):.3f} "
+          f"({time.perf_counter() - t0:.0f} s)")
+    print("  ends: " + ", ".join(f"{k} {v}" for k, v in Counter(e["end"] for e in mj)
+                                 .most_common()))
+    lost = np.array([e["lost_steps"] > 0 for e in mj])
+    print(f"  episodes with a contact-free physics step {lost.sum()} of {len(mj)}")
+    top = np.array([e["ratio"][np.isfinite(e["ratio"])].max() for e in mj])
+    cut = 0.9 * mu
+    print(f"  largest friction ratio |d_xy|/d_z per episode: median {np.median(top):.2f}; "
+          f"episodes reaching {cut:.2g} (0.9 μ) {np.sum(top >= cut)}, of them lost a "
+          f"contact {np.sum((top >= cut) & lost)}; lost a contact below it "
+          f"{np.sum((top < cut) & lost)}")
+    ok = [e for e in mj if e["lost_steps"] == 0]
+    path = np.array([e["slip_path"].sum() for e in ok])
+    travel = np.array([e["travel"] for e in ok])
+    print(f"  slip (episodes without a lost contact, n={len(ok)}): path at both contacts "
+          f"median {1e6 * np.median(path):.1f} µm, per m of plate travel "
+          f"{1e6 * np.sum(path) / max(np.sum(travel), 1e-12):.1f} µm/m")
+    rolled = np.array([e["rolled"] for e in mj])
+    drift = np.array([e["drift"][-1] for e in mj])
+    print(f"  estimate drift |R̂ vs R R₀ᵀ| at the end: median {np.median(drift):.4f} rad, "
+          f"max {drift.max():.4f}; per rad rolled {drift.sum() / rolled.sum():.2%}")
+    print("  actions in MuJoCo: " + action_stats(mj))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", type=Path, nargs="+", help="agent run folders")
-    ap.add_argument("--episodes", type=int, default=50, help="first N tasks of the suite")
+    ap.add_argument("--episodes", type=int, default=50,
+                    help="first N tasks of the MuJoCo suite (0: the analytic runs only)")
     ap.add_argument("--friction", type=float, default=None, help="MuJoCo's sliding μ (test)")
     ap.add_argument("--carriage-mass", type=float, default=None, help="carriage mass, kg (test)")
     ap.add_argument("--analytic-episodes", type=int, default=None,
@@ -194,42 +223,23 @@ def main() -> None:
             print(f"  episode {i:2d} {e['end']:28s} steps {len(r) - 1:3d}, friction ratio at the "
                   f"start {r[0]:.2f}, largest {r[np.isfinite(r)].max():.2f}", flush=True)
             mj.append(e)
-        s = np.array([e["success"] for e in mj])
-        print(f"\n{run}: MuJoCo success {s.mean():.3f} ± "
-              f"{np.sqrt(s.mean() * (1 - s.mean()) / len(s)):.3f} "
-              f"({time.perf_counter() - t0:.0f} s)")
-        print("  ends: " + ", ".join(f"{k} {v}" for k, v in Counter(e["end"] for e in mj)
-                                     .most_common()))
-        lost = np.array([e["lost_steps"] > 0 for e in mj])
-        print(f"  episodes with a contact-free physics step {lost.sum()} of {len(mj)}")
-        top = np.array([e["ratio"][np.isfinite(e["ratio"])].max() for e in mj])
-        cut = 0.9 * mu
-        print(f"  largest friction ratio |d_xy|/d_z per episode: median {np.median(top):.2f}; "
-              f"episodes reaching {cut:.2g} (0.9 μ) {np.sum(top >= cut)}, of them lost a "
-              f"contact {np.sum((top >= cut) & lost)}; lost a contact below it "
-              f"{np.sum((top < cut) & lost)}")
-        ok = [e for e in mj if e["lost_steps"] == 0]
-        path = np.array([e["slip_path"].sum() for e in ok])
-        travel = np.array([e["travel"] for e in ok])
-        print(f"  slip (episodes without a lost contact, n={len(ok)}): path at both contacts "
-              f"median {1e6 * np.median(path):.1f} µm, per m of plate travel "
-              f"{1e6 * np.sum(path) / max(np.sum(travel), 1e-12):.1f} µm/m")
-        rolled = np.array([e["rolled"] for e in mj])
-        drift = np.array([e["drift"][-1] for e in mj])
-        print(f"  estimate drift |R̂ vs R R₀ᵀ| at the end: median {np.median(drift):.4f} rad, "
-              f"max {drift.max():.4f}; per rad rolled {drift.sum() / rolled.sum():.2%}")
-        print("  actions in MuJoCo: " + action_stats(mj))
+        if mj:
+            _mujoco_figures(run, mj, mu, t0)
         n_a = args.episodes if args.analytic_episodes is None else args.analytic_episodes
+        cut = 0.9 * mu
         if n_a == 0:
             continue
         env_a, suite_a = make_env("plateroll-test", run)
-        rep = np.array([analytic_replay(env_a, e) for e in mj[:n_a]])
-        good = np.isfinite(rep[:, 0])
-        print(f"  MuJoCo against the analytic replay of its actions (n={good.sum()}): final "
-              f"orientation apart median {np.median(rep[good, 0]):.4f} rad, p90 "
-              f"{np.percentile(rep[good, 0], 90):.4f}; per rad rolled "
-              f"{rep[good, 0].sum() / rep[good, 1].sum():.2%}")
+        if mj:
+            rep = np.array([analytic_replay(env_a, e) for e in mj[:n_a]])
+            good = np.isfinite(rep[:, 0])
+            print(f"  MuJoCo against the analytic replay of its actions (n={good.sum()}): final "
+                  f"orientation apart median {np.median(rep[good, 0]):.4f} rad, p90 "
+                  f"{np.percentile(rep[good, 0], 90):.4f}; per rad rolled "
+                  f"{rep[good, 0].sum() / rep[good, 1].sum():.2%}")
         an = [analytic_episode(env_a, suite_a, agent, i) for i in range(n_a)]
+        print("  analytic closed loop, failed tasks: " + ", ".join(
+            f"{i} ({e['object'].name})" for i, e in enumerate(an) if not e["success"]))
         sa = np.array([e["success"] for e in an])
         atop = np.array([e["ratio"].max() for e in an])
         print(f"  analytic closed loop: success {sa.mean():.3f}; largest friction ratio per "
@@ -237,9 +247,10 @@ def main() -> None:
               f"above 0.9 μ {np.sum(atop >= cut)}; steps above 0.9 μ "
               f"{np.mean(np.concatenate([e['ratio'] for e in an]) >= cut):.3f}")
         print("  actions analytic: " + action_stats(an))
-        both = sa & ~s[:n_a]
-        print(f"  analytic success lost in MuJoCo: {both.sum()} episodes; of them the analytic "
-              f"run reached 0.9 μ in {np.sum(both & (atop >= cut))}")
+        if len(mj) >= n_a:
+            both = sa & ~np.array([e["success"] for e in mj[:n_a]])
+            print(f"  analytic success lost in MuJoCo: {both.sum()} episodes; of them the "
+                  f"analytic run reached 0.9 μ in {np.sum(both & (atop >= cut))}")
         print(f"  ({time.perf_counter() - t0:.0f} s)")
 
 

@@ -106,10 +106,10 @@ def test_plateball_length_scale_follows_the_radius_unless_given():
      "got 1.5"),
     ("rollrl/PlateBall-v0", {"spin_max_angle": 0.05}, r"spin_max_angle .* \(success_threshold = "
      r"0.1, π\] rad, got 0.05"),
-    ("rollrl/PlateRoll-v0", {"friction_limit": 0.0}, "friction_limit must be None or a finite "
-     "number > 0, got 0.0"),
-    ("rollrl/PlateBall-v0", {"friction_limit": float("inf")}, "friction_limit .* got inf"),
-    ("rollrl/PlateRoll-v0", {"friction_limit": True}, "friction_limit .* got True"),
+    ("rollrl/PlateRoll-v0", {"max_friction_ratio": 0.0}, "max_friction_ratio must be None or a "
+     "finite number > 0, got 0.0"),
+    ("rollrl/PlateBall-v0", {"max_friction_ratio": float("inf")}, "max_friction_ratio .* inf"),
+    ("rollrl/PlateRoll-v0", {"max_friction_ratio": True}, "max_friction_ratio .* got True"),
     ("rollrl/PlateRoll-v0", {"substeps": 0}, "substeps"),
     ("rollrl/PlateRoll-v0", {"sensor_noise": "loud"}, "sensor_noise"),
     ("rollrl/PlateRoll-v0", {"shape_degree": 11}, "shape_degree"),
@@ -210,7 +210,8 @@ def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
     assert env_config(roll, {"spin_fraction": 0.3}).task.spin_fraction == 0.0  # and spin episodes
     for suite in ("plateroll-test", "plateroll-mujoco-test", "plateball-test"):  # a training rule
-        assert env_config(SUITES[suite], {"friction_limit": 0.8}).task.friction_limit is None
+        assert env_config(SUITES[suite], {"max_friction_ratio": 0.8}).task.max_friction_ratio \
+            is None
     # A typed own config resolves as its flat arguments do.
     own = PlateRollConfig.from_kwargs(dt=0.3, shape_degree=2, world_shape=True)
     assert env_config(roll, own) == env_config(roll, own.to_kwargs())
@@ -324,7 +325,7 @@ def test_the_vector_envs_take_a_typed_config():
     flat.close()
 
 
-def test_friction_limit_ends_an_episode_where_the_ratio_passes_it_and_changes_nothing_else():
+def test_max_friction_ratio_ends_an_episode_where_the_ratio_rises_past_it_and_nothing_else():
     from rollrl.dynamics.plates_forces import contact_axis_ratio
 
     B, limit = 64, 0.4
@@ -332,18 +333,20 @@ def test_friction_limit_ends_an_episode_where_the_ratio_passes_it_and_changes_no
     actions = rng.uniform(-1, 1, (6, B, 2))
     plain = PlateRollEnv.build_core(B, object_set="wide", privileged=True)
     limited = PlateRollEnv.build_core(B, object_set="wide", privileged=True,
-                                      friction_limit=limit)
+                                      max_friction_ratio=limit)
     for core in (plain, limited):
         core.reset(np.arange(B))
     assert np.array_equal(plain.physics.state(), limited.physics.state())  # same draws
     ended = np.zeros(B, dtype=bool)
+    ratio0 = contact_axis_ratio(*plain.physics.contacts(), strict=False)
+    assert np.any(ratio0 > limit)  # starts above the limit: they may still turn back
     for a in actions:
         before = limited.physics.state()
         _, _, _, info_p = plain.step(a)
         _, terminated, _, info = limited.step(a)
-        c_top, c_bot = plain.physics.contacts()
-        over = (contact_axis_ratio(c_top, c_bot, strict=False) > limit) \
-            & ~info_p["singular"] & ~ended
+        ratio = contact_axis_ratio(*plain.physics.contacts(), strict=False)
+        over = (ratio > limit) & (ratio > ratio0) & ~info_p["singular"] & ~ended
+        ratio0 = ratio
         new = info["singular"] & ~ended
         # Ended exactly where the ratio passed the limit (or the physics' own rule), with the
         # singular penalty on that step, and held still afterwards.

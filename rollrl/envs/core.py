@@ -158,7 +158,7 @@ class RollingCore:
         self.prev_position_error = np.zeros(B)
         self.travel = np.zeros(B)
         self.last_action = np.zeros((B, 2))
-        self.slipped = np.zeros(B, dtype=bool)  # friction_limit broken since the reset
+        self.slipped = np.zeros(B, dtype=bool)  # max_friction_ratio passed since the reset
         self.error = np.zeros(B)
         self.est_error = np.zeros(B)
         # Planner cost-to-go shaping (rollrl.envs.cost_to_go): the mean radius of every body.
@@ -558,13 +558,15 @@ class RollingCore:
         if self.residual:
             a = np.clip(a + self.planner.action, -1.0, 1.0)
         was_singular = self._stopped()
+        if task.max_friction_ratio is not None:
+            ratio0 = contact_axis_ratio(*self.physics.contacts(), strict=False)
         v = a * task.max_speed * ~was_singular[:, None]
         self._advance(v)
         self.travel += np.linalg.norm(v, axis=1) * task.dt
         self.last_action = a
-        if task.friction_limit is not None:
-            c_top, c_bot = self.physics.contacts()
-            self.slipped |= contact_axis_ratio(c_top, c_bot, strict=False) > task.friction_limit
+        if task.max_friction_ratio is not None:
+            ratio = contact_axis_ratio(*self.physics.contacts(), strict=False)
+            self.slipped |= (ratio > task.max_friction_ratio) & (ratio > ratio0)
         singular = self._stopped()
         self._errors()
         pos_err = self._position_error()
@@ -596,7 +598,7 @@ class RollingCore:
         return reward, terminated, truncated, info
 
     def _stopped(self) -> np.ndarray:
-        """Sub-envs ended by the singularity rule or by ``friction_limit``, bool [B]."""
+        """Sub-envs ended by the singularity rule or by ``max_friction_ratio``, bool [B]."""
         return self.physics.singular() | self.slipped
 
     def _advance(self, v: np.ndarray) -> None:

@@ -117,7 +117,7 @@ class PlateBallEnv(RollingEnv):
     | `goal_max_angle` | None | rad; None: goals uniform on SO(3) |
     | `spin_fraction` | 0 | fraction of spin episodes: upright start, goal turned about e_z |
     | `spin_max_angle` | 0.6 | rad; the largest turn of a spin episode |
-    | `friction_limit` | None | end episodes whose friction ratio passes it (training only) |
+    | `max_friction_ratio` | None | end episodes whose friction ratio rises past it (training) |
     | `position_goal` | False | also ask for a lower-contact position |
     | `position_threshold` | 0.005 | m |
     | `goal_position_radius` | 0.03 | m |

@@ -135,7 +135,7 @@ class PlateRollEnv(RollingEnv):
     position goal) or by the singularity rule: a contact axis within ``singular_ratio`` of the
     plate plane (d_z < singular_ratio·|d|, where ġ and ω blow up), a support solve that fails,
     or a non-finite state ends the episode with ``info["singular"] = True`` and the state held
-    (never NaN); so does, with ``friction_limit``, a friction ratio above it after a step.
+    (never NaN); so does, with ``max_friction_ratio``, a friction ratio that rose above it.
     Truncated after ``max_steps`` steps.
 
     ## Info
@@ -162,7 +162,7 @@ class PlateRollEnv(RollingEnv):
     | `dt`, `max_speed`, `success_threshold` | | as `PlateBall-v0` |
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
     | `spin_fraction`, `spin_max_angle` | 0, 0.6 | as `PlateBall-v0` (training only; suites pin 0) |
-    | `friction_limit` | None | as `PlateBall-v0` (training only; suites pin None) |
+    | `max_friction_ratio` | None | as `PlateBall-v0` (training only; suites pin None) |
     | `goal_position_radius`, `reward`, `clock_periods` | | as `PlateBall-v0` |
     | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |

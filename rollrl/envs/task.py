@@ -23,7 +23,7 @@ default).  The progress and cost-to-go terms are potential-based shaping (Φ = �
 
 Success: θ < success_threshold (and δ < position_threshold with a position goal), judged on
 the true state; it terminates the episode, as does the singularity rule of the physics (and,
-with ``friction_limit``, a friction ratio above it).  The time limit (``max_steps``) truncates.
+with ``max_friction_ratio``, a friction ratio above it).  The time limit truncates.
 """
 
 from __future__ import annotations
@@ -134,13 +134,13 @@ class TaskConfig:
     plates do, the skill the agents lacked (docs/results.md, issue 13)."""
     spin_max_angle: float = 0.6
     """The largest |ψ| of a spin episode (rad)."""
-    friction_limit: float | None = None
+    max_friction_ratio: float | None = None
     """A training rule (suites pin None): an episode whose friction ratio |d_xy|/d_z (the
     tangential/normal force ratio the contacts must transmit, ``info["friction_ratio"]``)
-    exceeds this after a step ends as the singularity rule ends one (terminated,
-    ``info["singular"]``, the singular penalty).  The analytic contacts never slip; in MuJoCo
-    (μ = 1) the upper contact slips off near that ratio and the episode ends singular
-    (docs/results.md, *In MuJoCo physics*).  None: no limit; else > 0."""
+    rose during a step to above this ends as the singularity rule ends one (terminated,
+    ``info["singular"]``, the singular penalty); a start above it may still turn back.  The
+    analytic contacts hold at any ratio; in MuJoCo a plate loses the body once the ratio nears
+    0.9–1 (docs/results.md, *In MuJoCo physics*).  None: no limit; else > 0."""
     position_goal: bool = False
     """Also ask for a lower-contact position p_g (observed, rewarded, needed for success)."""
     position_threshold: float = 0.005
@@ -180,11 +180,11 @@ class TaskConfig:
             raise InvalidInputError(
                 f"spin_max_angle must be a number in (success_threshold = "
                 f"{self.success_threshold}, π] rad, got {a!r}")
-        lim = self.friction_limit
+        lim = self.max_friction_ratio
         if lim is not None and (isinstance(lim, bool) or not isinstance(lim, int | float)
                                 or not np.isfinite(lim) or lim <= 0):
-            raise InvalidInputError(f"friction_limit must be None or a finite number > 0, got "
-                                    f"{lim!r}")
+            raise InvalidInputError(f"max_friction_ratio must be None or a finite number > 0, "
+                                    f"got {lim!r}")
         if self.goal_max_angle is not None and not 0 < self.goal_max_angle <= np.pi:
             raise InvalidInputError(
                 f"goal_max_angle must be None or in (0, π] rad, got {self.goal_max_angle!r}"

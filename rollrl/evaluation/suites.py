@@ -135,7 +135,7 @@ def env_config(suite: Suite, env_kwargs: EnvConfig | dict | None = None) -> EnvC
 _PLATE_TASK = tuple(f"task.{name}" for name in ("dt", "max_speed", "goal_max_angle",
                                                  "position_goal", "max_steps",
                                                  "success_threshold", "spin_fraction",
-                                                 "friction_limit"))
+                                                 "max_friction_ratio"))
 _PLATEBALL_PINNED = (*_PLATE_TASK, "radius")
 _OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight")
 _PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split")
