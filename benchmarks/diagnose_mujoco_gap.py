@@ -7,8 +7,8 @@ three ways:
 1. **MuJoCo, closed loop** (the suite's episode): per control step the action a and its change
    Δa (a₀ = 0: the plate starts at rest), the friction ratio |d_xy|/d_z of MuJoCo's contact
    axis d = c_top − c_bot after every sensor period (what the contacts must transmit
-   tangentially per unit of normal force: the two-force body of docs/design.md §3.7 slips
-   where it exceeds μ; the model's μ is ``MuJoCoGripperConfig.friction[0]``), the slip path at
+   tangentially per unit of normal force, quasi-statically: a friction cone of μ =
+   ``MuJoCoGripperConfig.friction[0]`` holds it up to μ), the slip path at
    both contacts and the physics steps without a contact (``MuJoCoGripper.slip_since_reset``),
    and the sensing estimate's drift: the angle between R̂ (the estimate's rotation since the
    start) and MuJoCo's true R R₀ᵀ, per radian rolled.  A "singular" end is split into its
@@ -23,10 +23,11 @@ three ways:
 
 Options to test a cause (diagnosis only; the suites and the env's defaults are untouched):
 ``--friction MU`` sets the sliding friction of the MuJoCo model, ``--carriage-mass KG`` the
-upper plate's carriage mass.
+upper plate's carriage mass; ``--episodes 0`` runs the analytic closed loop only.  Figures in
+docs/results.md, *In MuJoCo physics*.
 
     .venv/bin/python benchmarks/diagnose_mujoco_gap.py checkpoints/plateroll-seed0 \\
-        checkpoints/ablations/plateroll-wide-spin-clock-seed0 --episodes 50
+        checkpoints/ablations/plateroll-wide-spin-clock-seed0 --episodes 24
 """
 
 from __future__ import annotations
