@@ -34,19 +34,19 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import itertools
 import json
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.envs.objects import aspect_ratio, long_axis
-from rollrl.evaluation.suites import env_config, get_suite
+from rollrl.evaluation.headtohead import contender_config
+from rollrl.evaluation.suites import get_suite
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_matrix, quat_to_rotvec
+from rollrl.training.config import load_config
 
 
 def _bins(values, success, edges, label):
@@ -82,11 +82,10 @@ def main() -> None:
     if suite_name is None:
         suite_name = json.loads((args.eval_dir / "results.json").read_text())["suite"]
     suite = get_suite(suite_name)
-    kwargs = {}
+    own = None
     if args.checkpoint is not None:
-        cfg = yaml.safe_load((args.checkpoint / "config.yaml").read_text())
-        kwargs = {k: v for k, v in cfg["env"]["kwargs"].items() if k != "split"}
-    env = gym.make(suite.env_id, config=env_config(suite, kwargs))
+        own = load_config(args.checkpoint / "config.yaml", check_env=False).env.config
+    env = gym.make(suite.env_id, config=contender_config(suite, "agent", own))
     core = env.unwrapped.core
     bodies = {o.name: (i, o) for i, o in enumerate(core.objects)}
     axis = {name: long_axis(o) for name, (_, o) in bodies.items()}
@@ -227,12 +226,9 @@ def _probe(env, suite, args, axis, aspect) -> None:
     cells = probe_tasks(axis, aspect, args.probe, args.probe_angle, args.aspect)
     planner_env = policy = None
     if args.probe_planner:
-        from rollrl.evaluation.contenders import make_contender, spec
+        from rollrl.evaluation.contenders import make_contender
 
-        config = env_config(suite, {})
-        config = dataclasses.replace(config, observation=dataclasses.replace(
-            config.observation, privileged=spec("continuation").privileged))
-        planner_env = gym.make(suite.env_id, config=config)
+        planner_env = gym.make(suite.env_id, config=contender_config(suite, "continuation"))
         policy = make_contender("continuation", planner_env)
     print(f"probe: {args.probe} episodes per cell, goal {args.probe_angle} rad from the start, "
           f"bodies of aspect ≥ {args.aspect}; success, median final θ, median nearest θ")
@@ -252,12 +248,9 @@ def _probe(env, suite, args, axis, aspect) -> None:
 
 def _planner_on(suite, chosen) -> None:
     """The true-shape continuation planner on the suite's episodes ``chosen`` [(i, agent ok)]."""
-    from rollrl.evaluation.contenders import make_contender, spec
+    from rollrl.evaluation.contenders import make_contender
 
-    config = env_config(suite, {})
-    config = dataclasses.replace(config, observation=dataclasses.replace(
-        config.observation, privileged=spec("continuation").privileged))
-    env = gym.make(suite.env_id, config=config)
+    env = gym.make(suite.env_id, config=contender_config(suite, "continuation"))
     n = len(env.unwrapped.core.objects)
     policy = make_contender("continuation", env)
     wins = 0

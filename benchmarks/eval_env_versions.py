@@ -33,12 +33,10 @@ def main() -> None:
                         choices=["legacy", "default"])
     args = parser.parse_args()
     agent = load_agent(args.checkpoint)
+    own = agent.config.env.config
     for version in args.versions:
-        kwargs = dict(agent.config.env.kwargs)
-        kwargs.pop("split", None)
-        if version == "legacy":
-            kwargs.update(LEGACY)
-        records = run_contender("agent", get_suite("plateroll-test"), args.episodes, kwargs,
+        config = type(own).from_kwargs(own, **LEGACY) if version == "legacy" else own
+        records = run_contender("agent", get_suite("plateroll-test"), args.episodes, config,
                                 agent=agent, progress=False)
         summary = summarize(records)
         summary.pop("per_body", None)

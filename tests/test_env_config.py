@@ -24,7 +24,7 @@ from rollrl.envs import (
 from rollrl.envs.task import TaskConfig
 from rollrl.envs.vector import ENV_CLASSES, make_vec_env
 from rollrl.errors import InvalidInputError
-from rollrl.evaluation.suites import SUITES, env_config
+from rollrl.evaluation.suites import SUITES
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_rotvec
 
 
@@ -193,21 +193,42 @@ def test_env_ids_come_from_the_one_registry():
 
 def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     ball, roll = SUITES["plateball-test"], SUITES["plateroll-test"]
-    assert env_config(ball) == PlateBallConfig()
-    assert env_config(roll) == PlateRollConfig.from_kwargs(split="test")
+    assert ball.env_config() == PlateBallConfig()
+    assert roll.env_config() == PlateRollConfig.from_kwargs(split="test")
     # A checkpoint's own task settings are overridden by the suite's; the rest are kept.
-    c = env_config(roll, {"dt": 0.3, "max_steps": 7, "shape_degree": 2})
+    c = roll.env_config(PlateRollConfig.from_kwargs(dt=0.3, max_steps=7, shape_degree=2))
     assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
         TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
-    assert env_config(SUITES["polyroll-test"]) == PolyRollConfig(split="test")
+    poly = SUITES["polyroll-test"]
+    assert poly.env_config() == PolyRollConfig(split="test")
     # PolyRoll's success threshold is read from its config, with no env built (eval.py).
-    assert env_config(SUITES["polyroll-test"], {"size": 0.04}).task.success_threshold == 0.01
-    # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
-    assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
-    assert env_config(roll, {"spin_fraction": 0.3}).task.spin_fraction == 0.0  # and spin episodes
-    # A typed own config resolves as its flat arguments do.
-    own = PlateRollConfig.from_kwargs(dt=0.3, shape_degree=2, world_shape=True)
-    assert env_config(roll, own) == env_config(roll, own.to_kwargs())
+    assert poly.env_config(PolyRollConfig(size=0.04)).task.success_threshold == 0.01
+    # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws,
+    # and without its spin episodes, training split or object file.
+    own = PlateRollConfig.from_kwargs(hard_weight=4.0, spin_fraction=0.3, split="train",
+                                      objects="bodies.yaml")
+    assert roll.env_config(own).objects == roll.config.objects
+    assert roll.env_config(own).task.spin_fraction == 0.0
+    # A PlateRoll agent's analytic physics runs the MuJoCo suite in MuJoCo, its grasp kept.
+    own = PlateRollConfig.from_kwargs(grasp_force=4.0)
+    physics = SUITES["plateroll-mujoco-test"].env_config(own).physics
+    assert (physics.backend, physics.grasp_force) == ("mujoco", 4.0)
+    with pytest.raises(InvalidInputError, match="must be a PlateRollConfig, got PlateBallConfig"):
+        roll.env_config(PlateBallConfig())
+
+
+def test_a_checkpoints_flat_env_kwargs_are_read_once_with_the_envs_strict_errors():
+    from rollrl.training.config import EnvConfig as RunEnv
+
+    own = RunEnv("rollrl/PlateRoll-v0", {"split": "train", "dt": 0.3, "world_shape": True})
+    assert own.config == PlateRollConfig.from_kwargs(split="train", dt=0.3, world_shape=True)
+    assert RunEnv("rollrl/PlateRollMuJoCo-v0", {}).config.physics.backend == "mujoco"
+    with pytest.raises(InvalidInputError, match="unknown argument 'shape_dgree'"):
+        _ = RunEnv("rollrl/PlateRoll-v0", {"shape_dgree": 2}).config
+    with pytest.raises(InvalidInputError, match="max_steps must be an integer"):
+        _ = RunEnv("rollrl/PlateBall-v0", {"max_steps": 0}).config
+    with pytest.raises(InvalidInputError, match="not registered"):
+        _ = RunEnv("rollrl/Nope-v0", {}).config
 
 
 def test_each_suite_is_its_envs_defaults_with_its_changes():
@@ -230,7 +251,7 @@ def test_each_suite_is_its_envs_defaults_with_its_changes():
     assert set(SUITES) == set(want)
     for name, suite in SUITES.items():
         assert suite.config == want[name], name
-        assert env_config(suite) == suite.config, name
+        assert suite.env_config() == suite.config, name
 
 
 def test_a_suite_may_change_only_what_it_pins():

@@ -64,7 +64,7 @@ def test_a_suite_env_runs_the_suites_episodes_in_order():
 def test_run_contender_equals_the_loop_on_the_suite(tmp_path):
     """The head-to-head's records are the loop's over the suite's episodes (random: seeded)."""
     suite = get_suite("plateball-test")
-    records = run_contender("random", suite, 2, {}, seed=3, progress=False)
+    records = run_contender("random", suite, 2, seed=3, progress=False)
     from rollrl.evaluation.contenders import RandomPolicy
 
     env = gym.make(suite.env_id, config=suite.config)

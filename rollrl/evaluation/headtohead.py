@@ -21,10 +21,11 @@ from tqdm import tqdm
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.envs.plate_roll import PlateRollConfig
+from rollrl.envs.task import EnvConfig
 from rollrl.evaluation.contenders import make_contender, spec
 from rollrl.evaluation.episodes import EpisodeRecord, run_episodes
 from rollrl.evaluation.output import write_output_folder
-from rollrl.evaluation.suites import Suite, env_config
+from rollrl.evaluation.suites import Suite
 
 CSV_COLUMNS = ("contender", "episode", "object", "initial_orientation", "goal_orientation",
                "success", "final_error", "plate_travel", "steps", "decision_ms",
@@ -49,20 +50,22 @@ def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
     }
 
 
-def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = False):
-    config = env_config(suite, env_kwargs)
-    if spec(contender).name != "agent" and hasattr(config, "planner"):
-        # The checkpoint's in-env planner (a residual agent's) belongs to the agent only: a
-        # planner or baseline contender must drive the plates alone, not a residual on it.
+def contender_config(suite: Suite, contender: str, own: EnvConfig | None = None) -> EnvConfig:
+    """The typed env config a contender runs the suite's episodes in.
+
+    The suite's config over ``own`` (a checkpoint's own env config,
+    :meth:`~rollrl.evaluation.suites.Suite.env_config`).  The agent sees what it was trained
+    on; a planner or baseline drives the plates alone (a residual agent's in-env planner is
+    dropped), and a privileged one sees the truth.
+    """
+    config = suite.env_config(own)
+    if spec(contender).name == "agent":
+        return config
+    if hasattr(config, "planner"):
         config = replace(config, planner=None, residual=False)
-    render_kwargs = {"render_mode": "rgb_array"} if render else {}
-    if isinstance(config, PlateRollConfig):
-        # The agent sees what it was trained on; a privileged contender sees the truth.
-        privileged = (env_kwargs.get("privileged", False) if spec(contender).name == "agent"
-                      else spec(contender).privileged or config.observation.privileged)
-        config = replace(config, observation=replace(config.observation,
-                                                     privileged=bool(privileged)))
-    return gym.make(suite.env_id, config=config, **render_kwargs)
+    if isinstance(config, PlateRollConfig) and spec(contender).privileged:
+        config = replace(config, observation=replace(config.observation, privileged=True))
+    return config
 
 
 class SuiteEpisodes:
@@ -127,7 +130,7 @@ def run_contender(
     name: str,
     suite: Suite,
     episodes: int,
-    env_kwargs: dict,
+    own: EnvConfig | None = None,
     agent=None,
     seed: int = 0,
     recorder=None,
@@ -139,6 +142,8 @@ def run_contender(
 ) -> list[EpisodeRecord]:
     """Run one contender on the first ``episodes`` episodes of the suite.
 
+    The env is :func:`contender_config` of the suite over ``own``, a checkpoint's own typed env
+    config (None: the env's defaults).
     The episodes run through :func:`~rollrl.evaluation.episodes.run_episodes` (the loop of
     training's periodic evaluation) over :class:`SuiteEpisodes`.  ``deterministic=False``
     samples the agent's actions from its policy distribution (torch's generator seeded with
@@ -146,7 +151,8 @@ def run_contender(
     ``video``, the env renders (``render_mode="rgb_array"``) and the frames [T, H, W, 3] of
     each of the first ``video_episodes`` episodes are appended to it.
     """
-    env = _env_for(suite, name, env_kwargs, render=video is not None)
+    render = {"render_mode": "rgb_array"} if video is not None else {}
+    env = gym.make(suite.env_id, config=contender_config(suite, name, own), **render)
     if not deterministic and spec(name).name == "agent":
         import torch
 

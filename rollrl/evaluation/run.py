@@ -10,7 +10,7 @@ from rollrl.errors import InvalidInputError
 from rollrl.evaluation.contenders import spec
 from rollrl.evaluation.headtohead import run_contender, summarize, write_results
 from rollrl.evaluation.output import check_output_folder, check_rerun_path
-from rollrl.evaluation.suites import COMPATIBLE_ENVS, env_config, get_suite, object_suite
+from rollrl.evaluation.suites import COMPATIBLE_ENVS, get_suite, object_suite
 
 VIDEO_MARKER = ".rollrl-eval-videos"
 """The file that marks a folder of eval.py's videos (so a later --video may replace them)."""
@@ -108,7 +108,7 @@ def evaluate(
     if out is not None:
         out = check_output_folder(out)
     agent = None
-    env_kwargs: dict = {}
+    own = None  # the checkpoint's own typed env config
     if checkpoint is not None:
         from rollrl.training.checkpoint import load_agent
 
@@ -118,8 +118,7 @@ def evaluate(
             episodes = cfg.eval.episodes if episodes is None else episodes
         suite = suite or cfg.eval.suite
         compare = cfg.eval.compare if compare is None else compare
-        env_kwargs = dict(cfg.env.kwargs)
-        env_kwargs.pop("split", None)
+        own = cfg.env.config
     if suite is None:
         suite = "plateball-test"
     s = get_suite(suite)
@@ -175,7 +174,7 @@ def evaluate(
                 name,
                 s,
                 episodes,
-                env_kwargs,
+                own,
                 agent=agent,
                 seed=seed,
                 recorder=recorder,
@@ -191,7 +190,7 @@ def evaluate(
         raise
     if recorder is not None:
         recorder.close()
-    task = env_config(s, env_kwargs).task
+    task = s.env_config(own).task
     threshold = float(task.success_threshold)
     if video is not None:
         write_videos(Path(video), videos, fps=1.0 / float(getattr(task, "dt", TaskConfig.dt)))

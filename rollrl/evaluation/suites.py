@@ -69,19 +69,25 @@ class Suite:
             raise InvalidInputError(f"suite {self.name!r}: its config changes a field that is "
                                     f"not pinned (pinned: {', '.join(self.pinned)})")
 
-    def env_config(self, own: EnvConfig | dict | None = None) -> EnvConfig:
+    def env_config(self, own: EnvConfig | None = None) -> EnvConfig:
         """The config an episode of this suite runs: ``own`` with the pinned fields replaced.
 
         Args:
-            own: a checkpoint's own env config, or its flat arguments (``env.kwargs``); None:
-                the env's defaults (then the result is ``config``).
+            own: a checkpoint's own typed env config (``ExperimentConfig.env.config``: its
+                flat ``env.kwargs`` are read there); None: the env's defaults (then the result
+                is ``config``).
 
         Raises:
-            InvalidInputError: an unknown argument or a bad value in ``own`` (named).
+            InvalidInputError: ``own`` is not this env's config class, or the result is not a
+                valid config of the env (named).
         """
         cls = env_class(self.env_id)
-        own = cls.make_config(**(own or {})) if own is None or isinstance(own, dict) \
-            else cls.make_config(own)
+        if own is None:
+            own = cls.make_config()
+        elif not isinstance(own, type(self.config)):
+            raise InvalidInputError(f"suite {self.name!r} ({self.env_id}): an own env config "
+                                    f"must be a {type(self.config).__name__}, got "
+                                    f"{type(own).__name__}")
         changes: dict[str, dict] = {}
         for path in self.pinned:
             part, _, name = path.rpartition(".")
@@ -90,7 +96,9 @@ class Suite:
         top = changes.pop("", {})
         for part, values in changes.items():
             top[part] = replace(getattr(own, part), **values)
-        return replace(own, **top)
+        # Checked after the pinned fields are in: a PlateRoll agent's analytic physics becomes
+        # the MuJoCo suite's backend before PlateRollMuJoCo-v0 checks it.
+        return cls.make_config(replace(own, **top))
 
     def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
         """(reset seed, reset options) of episode i."""
@@ -120,15 +128,6 @@ class PolyRollSuite(Suite):
                                           else {})
 
 
-def env_config(suite: Suite, env_kwargs: EnvConfig | dict | None = None) -> EnvConfig:
-    """The typed config of the suite's env over a checkpoint's own (:meth:`Suite.env_config`).
-
-    Raises:
-        InvalidInputError: an unknown argument or a bad value (named).
-    """
-    return suite.env_config(env_kwargs)
-
-
 # What defines a plate task (a checkpoint's own values are overridden, so every agent and
 # planner is judged on the same episodes, time limit and tolerance); the values are the envs'
 # defaults (written once, in their configs) unless a suite replaces them.
@@ -136,7 +135,8 @@ _PLATE_TASK = tuple(f"task.{name}" for name in ("dt", "max_speed", "goal_max_ang
                                                  "position_goal", "max_steps",
                                                  "success_threshold", "spin_fraction"))
 _PLATEBALL_PINNED = (*_PLATE_TASK, "radius")
-_OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight")
+_OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight",
+            "objects.objects")
 _PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split")
 
 
@@ -217,7 +217,7 @@ SUITES: dict[str, Suite] = {
             "plateroll-mujoco-test",
             "rollrl/PlateRollMuJoCo-v0",
             _roll(_MUJOCO, split="test"),
-            _PLATEROLL_PINNED,
+            (*_PLATEROLL_PINNED, "physics.backend"),
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
@@ -268,10 +268,10 @@ def object_suite(base: Suite, path) -> Suite:
             "PlateRoll suites (e.g. plateroll-test, plateroll-mujoco-test)"
         )
     bodies = load_objects(path)
-    # The file's bodies (all of them: a checkpoint's own split is dropped by eval.py) replace
+    # The file's bodies (all of them: split None, whatever a checkpoint's own split) replace
     # the set; the task and the hard-body weight stay base's.
     pinned = (*(p for p in base.pinned if not p.startswith("objects.")),
-              "objects.hard_weight", "objects.objects")
+              "objects.hard_weight", "objects.objects", "objects.split")
     default = env_class(base.env_id).make_config().objects
     objects = replace(default, hard_weight=base.config.objects.hard_weight, objects=str(path))
     return dataclasses.replace(

@@ -47,6 +47,25 @@ class EnvConfig:
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment (checked against its constructor)."""
 
+    @property
+    def config(self):
+        """The env's typed configuration (:class:`rollrl.envs.task.EnvConfig`) of ``kwargs``.
+
+        The flat YAML form is read here, once: a checkpoint's env reaches evaluation typed.
+
+        Raises:
+            InvalidInputError: an unregistered id, an env without a typed configuration, an
+                unknown argument or a bad value (each named).
+        """
+        from rollrl.envs import env_class
+        from rollrl.errors import InvalidInputError
+
+        cls = env_class(self.id)
+        if not hasattr(cls, "make_config"):
+            raise InvalidInputError(f"env.id {self.id!r} has no typed configuration (rollrl's "
+                                    "envs have one)")
+        return cls.make_config(**self.kwargs)
+
 
 @dataclass(frozen=True)
 class PolicyConfig:

@@ -22,6 +22,8 @@ Written here rather than taken from a library: SB3 has no behaviour cloning, and
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -63,8 +65,8 @@ def collect_demonstrations(cfg: ExperimentConfig, seed: int) -> dict[str, np.nda
 
     im = cfg.imitation
     n_envs = min(im.n_envs, im.demo_steps)
-    kwargs = {**cfg.env.kwargs, "planner": dict(im.planner), "residual": False}
-    venv = make_vec_env(cfg.env.id, n_envs, seed=seed + DEMO_SEED_OFFSET, **kwargs)
+    config = replace(cfg.env.config, planner=dict(im.planner), residual=False)
+    venv = make_vec_env(cfg.env.id, n_envs, seed=seed + DEMO_SEED_OFFSET, config=config)
     T = -(-im.demo_steps // n_envs)
     obs_buf = np.zeros((T, n_envs, venv.observation_space.shape[0] - 2), np.float32)
     act_buf = np.zeros((T, n_envs, 2), np.float32)
