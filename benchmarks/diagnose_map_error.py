@@ -50,7 +50,7 @@ import numpy as np  # noqa: E402
 
 from rollrl.envs import AnalyticPhysics, RollingCore, RollingObject, SensingConfig  # noqa: E402
 from rollrl.envs.task import TaskConfig  # noqa: E402
-from rollrl.geometry import Ellipsoid, StarSurface  # noqa: E402
+from rollrl.geometry import Ellipsoid, StarSurface, ellipsoid_radius  # noqa: E402
 from rollrl.geometry.harmonics import real_sph_harm  # noqa: E402
 from rollrl.geometry.so3 import rotation_angle_between  # noqa: E402
 from rollrl.reconstruction.harmonic_fit import penalty_weights  # noqa: E402
@@ -277,10 +277,7 @@ def joint(n_envs: int, steps: int, seed: int = 0) -> None:
         if which == "known":  # the L² fit of the placed body: x_est = R0 x_body + shift
             def rho(u, v, b):
                 d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], -1)
-                M = R0[b] @ np.diag(1.0 / np.square(CIGAR)) @ R0[b].T
-                dMd = np.einsum("...i,ij,...j->...", d, M, d)
-                dMs = d @ (M @ shift[b])
-                return (dMs + np.sqrt(dMs**2 - dMd * (shift[b] @ M @ shift[b] - 1))) / dMd
+                return ellipsoid_radius(CIGAR, d, R0[b], shift[b])
             e.f[:] = [StarSurface.from_function(lambda u, v, b=b: rho(u, v, b), 12).coefficients
                       for b in rows]
             e.has_map[:] = True

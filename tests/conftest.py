@@ -1,5 +1,6 @@
 """Shared fixtures: a tiny PlateBall training config (seconds to train); a star body at random
-poses with a drifted pose prior (the pose-correction tests)."""
+poses with a drifted pose prior (the pose-correction tests); the harmonic map of a placed
+ellipsoid (the pose-correction and joint-estimate tests)."""
 
 import pathlib
 from dataclasses import dataclass
@@ -81,3 +82,23 @@ def drifted_star(n: int, seed: int, drift_sd: tuple[float, float],
 def star_prior():
     """:func:`drifted_star`: a star body at random poses with a drifted pose prior."""
     return drifted_star
+
+
+def placed_ellipsoid_coefficients(axes, R0: np.ndarray, shift: np.ndarray,
+                                  degree: int) -> np.ndarray:
+    """Degree-N L² projection of ρ of the ellipsoid ``axes`` (m) placed by x ↦ R0 x + shift,
+    about the origin, [p] (:func:`rollrl.geometry.ellipsoid_radius`: the map of a body in an
+    estimate's frame)."""
+    from rollrl.geometry import StarSurface, ellipsoid_radius
+
+    def rho(u, v):
+        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
+        return ellipsoid_radius(axes, d, R0, shift)
+
+    return StarSurface.from_function(rho, degree).coefficients
+
+
+@pytest.fixture
+def placed_ellipsoid():
+    """:func:`placed_ellipsoid_coefficients`: a placed ellipsoid's harmonic map."""
+    return placed_ellipsoid_coefficients

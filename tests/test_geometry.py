@@ -34,6 +34,7 @@ from rollrl.geometry import (
     StarSurface,
     Surface,
     SurfaceOfRevolution,
+    ellipsoid_radius,
     n_coefficients,
     real_sph_harm,
 )
@@ -45,18 +46,39 @@ from rollrl.geometry.harmonics import (
     sphere_quadrature,
 )
 from rollrl.geometry.planar_curves import rot, rot90, wrap_angle
+from rollrl.geometry.so3 import random_rotations
 
 AXES = np.array([1.0, 0.6, 0.4])
 
 
-def ellipsoid_radius(axes):
+def ellipsoid_rho(axes):
     """ρ(u, v) of the ellipsoid x²/a² + y²/b² + z²/c² = 1 about its centre."""
 
     def rho(u, v):
         d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
-        return 1.0 / np.sqrt(np.sum((d / axes) ** 2, axis=-1))
+        return ellipsoid_radius(axes, d)
 
     return rho
+
+
+def test_ellipsoid_radius_lands_on_the_placed_ellipsoid():
+    """ρ(d)·d satisfies the quadric (y − c)ᵀ R A⁻² Rᵀ (y − c) = 1 (placed and not), the unplaced
+    closed form equals the placed formula at R = I, c = 0, and an origin outside raises."""
+    axes = np.array([0.0125, 0.015, 0.045])
+    d = np.concatenate([random_directions(200, 31), pole_directions()])
+    R = random_rotations(1, np.random.default_rng(32))[0]
+    c = R @ np.array([0.003, -0.004, 0.03])  # cᵀMc = 0.573: the origin inside, off centre
+    for rotation, center in ((None, None), (R, c), (np.eye(3), np.zeros(3))):
+        rho = ellipsoid_radius(axes, d, rotation, center)
+        Rm = np.eye(3) if rotation is None else rotation
+        x = (rho[:, None] * d - (0 if center is None else center)) @ Rm  # body frame
+        # A few roundings of O(1) terms: the larger root has no cancellation (cᵀMc − 1 < 0).
+        np.testing.assert_allclose(np.sum((x / axes) ** 2, axis=1), 1.0, rtol=1e-13)
+        assert np.all(rho > 0)
+    np.testing.assert_allclose(ellipsoid_radius(axes, d, np.eye(3), np.zeros(3)),
+                               ellipsoid_radius(axes, d), rtol=1e-14)
+    with pytest.raises(InvalidInputError, match="center: the origin must lie inside"):
+        ellipsoid_radius(axes, d, R, np.array([0.0, 0.0, 0.05]))
 
 
 def custom_revolution():
@@ -436,7 +458,7 @@ def test_from_function_recovers_band_limited_coefficients_exactly():
 
 def test_from_function_reproduces_an_ellipsoid():
     axes = np.array([1.0, 0.85, 0.7])
-    rho = ellipsoid_radius(axes)
+    rho = ellipsoid_rho(axes)
     star = StarSurface.from_function(rho, 16)
     rng = np.random.default_rng(18)
     u, v = rng.uniform(-np.pi, np.pi, 500), rng.uniform(-np.pi / 2, np.pi / 2, 500)
@@ -454,7 +476,7 @@ def test_from_function_reproduces_an_ellipsoid():
 
 
 def test_too_few_harmonics_ring_and_are_flagged_non_convex():
-    rho = ellipsoid_radius(AXES)  # axis ratio 2.5
+    rho = ellipsoid_rho(AXES)  # axis ratio 2.5
     assert not StarSurface.from_function(rho, 12).is_convex  # Gibbs ringing dents the ends
     assert StarSurface.from_function(rho, 20).is_convex
 
@@ -653,7 +675,7 @@ def test_bad_star_input_raises():
     with pytest.raises(InvalidInputError, match="one radius per point"):
         StarSurface.from_function(lambda u, v: np.ones(3), 2)
     with pytest.raises(InvalidInputError, match="cannot resolve degree 6"):
-        StarSurface.from_function(ellipsoid_radius(AXES), 6, n_quad=5)
+        StarSurface.from_function(ellipsoid_rho(AXES), 6, n_quad=5)
     with pytest.raises(InvalidInputError, match="derivatives must be 0, 1 or 2"):
         real_sph_harm(3, 0.0, 0.0, derivatives=3)
     with pytest.raises(InvalidInputError, match="degree must be in"):

@@ -18,7 +18,7 @@ import pytest
 from rollrl.envs import AnalyticPhysics, RollingCore, RollingObject, SensingConfig
 from rollrl.envs.task import TaskConfig
 from rollrl.errors import InvalidInputError
-from rollrl.geometry import Ellipsoid, StarSurface
+from rollrl.geometry import Ellipsoid
 from rollrl.geometry.harmonics import real_sph_harm
 from rollrl.geometry.so3 import exp_so3, rotation_angle_between
 from rollrl.reconstruction.joint import RollingSLAM, hermite_design
@@ -111,20 +111,7 @@ def test_hermite_rows_hold_on_a_band_limited_body_and_recover_it():
     np.testing.assert_allclose(sol, f, rtol=0, atol=1e-8)
 
 
-def _placed_cigar(R0, shift, degree):
-    """Degree-N L² fit of ρ of the cigar x ↦ R0 x + shift (the estimate's frame), [p]."""
-    M = R0 @ np.diag(1.0 / np.square(CIGAR)) @ R0.T
-
-    def rho(u, v):
-        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
-        dMd = np.einsum("...i,ij,...j->...", d, M, d)
-        dMs = d @ (M @ shift)
-        return (dMs + np.sqrt(dMs**2 - dMd * (shift @ M @ shift - 1.0))) / dMd
-
-    return StarSurface.from_function(rho, degree).coefficients
-
-
-def test_known_map_beats_dead_reckoning_against_the_true_pose():
+def test_known_map_beats_dead_reckoning_against_the_true_pose(placed_ellipsoid):
     """The cigar at one reading per step (dead reckoning drifts 0.35 rad mean at 100 steps),
     Nano17, 8 seeded episodes × 100 random steps, the joint estimate with its map fixed to the
     body's degree-12 fit in the estimate's frame (σ ≥ 1 mm), fed the env's dead reckoning.
@@ -133,7 +120,7 @@ def test_known_map_beats_dead_reckoning_against_the_true_pose():
     estimate 0.133.  Asserted: mean and median below 0.6× dead reckoning's — no update
     (ratio 1), or one with its gain's sign flipped (it moves away from the map), fails."""
     n, steps = 8, 100
-    f6 = _placed_cigar(np.eye(3), np.zeros(3), 6)
+    f6 = placed_ellipsoid(CIGAR, np.eye(3), np.zeros(3), 6)
     obj = RollingObject("cigar", "ellipsoids", Ellipsoid(CIGAR), CIGAR, f6, max(CIGAR), True)
     physics = AnalyticPhysics(n, [obj])
     core = RollingCore(TaskConfig(dt=DT, max_steps=steps + 1), physics, objects_named=True,
@@ -147,7 +134,7 @@ def test_known_map_beats_dead_reckoning_against_the_true_pose():
     shift = physics.position() - s.pose.o
     e = RollingSLAM(n, steps, revisit=1, every=10**6)
     e.reset(np.ones(n, dtype=bool), s.pose.R, s.pose.o)
-    e.f[:] = [_placed_cigar(R0[b], shift[b], 12) for b in rows]
+    e.f[:] = [placed_ellipsoid(CIGAR, R0[b], shift[b], 12) for b in rows]
     e.has_map[:] = True
     rng = np.random.default_rng(0)
     for _ in range(steps):

@@ -12,6 +12,7 @@ import trimesh
 import rollrl  # noqa: F401
 from rollrl.envs import load_bodies, load_objects, object_set
 from rollrl.errors import InvalidInputError
+from rollrl.geometry import ellipsoid_radius
 from rollrl.geometry.mesh import icosphere
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "objects" / "objects.yaml"
@@ -46,10 +47,6 @@ def test_a_file_ellipsoid_rolls_exactly_as_the_same_built_in_ellipsoid(tmp_path)
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def _ellipsoid_radius(axes, d):
-    return 1.0 / np.sqrt(np.sum((d / np.asarray(axes)) ** 2, axis=1))
-
-
 def test_a_mesh_of_an_ellipsoid_gives_that_ellipsoid_within_the_meshing_and_fit_error(tmp_path):
     axes = (0.02, 0.026, 0.034)
     ico = trimesh.creation.icosphere(4)
@@ -61,14 +58,14 @@ def test_a_mesh_of_an_ellipsoid_gives_that_ellipsoid_within_the_meshing_and_fit_
     # The mesh's chords lie inside the ellipsoid by at most the sag at the face centroids
     # (the deepest point of a flat triangle inscribed in a convex surface, to first order).
     cen = mesh.triangles_center
-    sag = np.max(_ellipsoid_radius(axes, cen / np.linalg.norm(cen, axis=1, keepdims=True))
+    sag = np.max(ellipsoid_radius(axes, cen / np.linalg.norm(cen, axis=1, keepdims=True))
                  - np.linalg.norm(cen, axis=1))
     d = icosphere(3).vertices @ np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))[0]
     u, v = np.arctan2(d[:, 1], d[:, 0]), np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
-    err = np.abs(body.object.surface.radius(u, v) - _ellipsoid_radius(axes, d))
+    err = np.abs(body.object.surface.radius(u, v) - ellipsoid_radius(axes, d))
     assert err.max() <= sag + 4 * body.fit_rms, (err.max(), sag, body.fit_rms)
     # ... and that bound is tight enough to tell another ellipsoid apart (1 mm off on one axis).
-    other = np.abs(body.object.surface.radius(u, v) - _ellipsoid_radius((0.021, 0.026, 0.034),
+    other = np.abs(body.object.surface.radius(u, v) - ellipsoid_radius((0.021, 0.026, 0.034),
                                                                         d))
     assert other.max() > 2 * (sag + 4 * body.fit_rms)
 

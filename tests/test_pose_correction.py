@@ -18,7 +18,7 @@ from rollrl.envs.objects import object_set
 from rollrl.envs.sensing_estimate import drift_envelope
 from rollrl.envs.task import TaskConfig
 from rollrl.errors import InvalidInputError
-from rollrl.geometry import Ellipsoid, StarSurface
+from rollrl.geometry import Ellipsoid
 from rollrl.geometry.so3 import exp_so3, matrix_to_quat, random_rotations, rotation_angle_between
 from rollrl.kinematics.plates import Plates
 from rollrl.sensing import noise_model
@@ -26,23 +26,6 @@ from rollrl.sensing.correction import contact_residual, correct_pose
 
 DT = 0.15
 CIGAR = (0.0125, 0.015, 0.045)
-
-
-def _placed_ellipsoid(axes, R0, shift, degree: int) -> np.ndarray:
-    """Degree-N projection of ρ of the ellipsoid x ↦ R0 x + shift about the origin, [p].
-
-    The ray t·d meets the surface (t d − s)ᵀ M (t d − s) = 1, M = R0 A R0ᵀ, A = diag(1/a²):
-    t = (dᵀMs + √((dᵀMs)² − dᵀMd (sᵀMs − 1))) / dᵀMd (the origin inside: sᵀMs < 1).
-    """
-    M = R0 @ np.diag(1.0 / np.asarray(axes) ** 2) @ R0.T
-
-    def rho(u, v):
-        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
-        dMd = np.einsum("...i,ij,...j->...", d, M, d)
-        dMs = d @ (M @ shift)
-        return (dMs + np.sqrt(dMs**2 - dMd * (shift @ M @ shift - 1.0))) / dMd
-
-    return StarSurface.from_function(rho, degree).coefficients
 
 
 def _core(obj, n, rate, steps, **sensing):
@@ -56,14 +39,14 @@ def _core(obj, n, rate, steps, **sensing):
     return core
 
 
-def test_placed_ellipsoid_map_is_the_body():
+def test_placed_ellipsoid_map_is_the_body(placed_ellipsoid):
     """The test's map: the placed ellipsoid's ρ at degree 12 puts the contacts of the true pose
     on the surface with normals ±e_z (residual 1.7e-4 / 3.7e-4 m median in
     benchmarks/diagnose_pose_correction.py, part A; a wrong R0 or sign of the shift fails)."""
     rng = np.random.default_rng(3)
     R0 = random_rotations(1, rng)[0]
     shift = np.array([1e-3, -2e-3, 0.5e-3])
-    f = _placed_ellipsoid(CIGAR, R0, shift, 12)
+    f = placed_ellipsoid(CIGAR, R0, shift, 12)
     plates = Plates(Ellipsoid(CIGAR))
     x = plates.initial_state(matrix_to_quat(random_rotations(32, rng)))
     R, o = plates.rotation(x), x[:, 9:12]
@@ -142,7 +125,7 @@ def test_prior_turns_with_the_body_and_grows_linearly():
 
 
 
-def test_correction_on_a_known_map_reduces_the_drift_against_the_true_pose():
+def test_correction_on_a_known_map_reduces_the_drift_against_the_true_pose(placed_ellipsoid):
     """The 12.5/15/45 mm cigar at one reading per step (the integration drifts 3.8 %/rad median
     there), Nano17 noise, 100 random-action steps, 8 seeded episodes run twice in one batch:
     rows 0–7 corrected against the body's degree-12 fit in the estimate's frame
@@ -154,7 +137,7 @@ def test_correction_on_a_known_map_reduces_the_drift_against_the_true_pose():
     half the uncorrected ones — an update disabled (ratio 1) or with its gain flipped fails.
     """
     n, steps = 8, 100
-    f6 = _placed_ellipsoid(CIGAR, np.eye(3), np.zeros(3), 6)
+    f6 = placed_ellipsoid(CIGAR, np.eye(3), np.zeros(3), 6)
     from rollrl.envs import RollingObject
 
     cigar = RollingObject("cigar", "ellipsoids", Ellipsoid(CIGAR), CIGAR, f6, max(CIGAR), True)
@@ -166,7 +149,7 @@ def test_correction_on_a_known_map_reduces_the_drift_against_the_true_pose():
     R0 = physics.rotation().copy()
     np.testing.assert_allclose(R0[:n], R0[n:], atol=0)
     shift = physics.position() - s.pose.o  # x_est = R0 x_body + (o0 − ô0)
-    s.use_map(np.arange(n), [_placed_ellipsoid(CIGAR, R0[b], shift[b], 12) for b in range(n)],
+    s.use_map(np.arange(n), [placed_ellipsoid(CIGAR, R0[b], shift[b], 12) for b in range(n)],
               1e-3)
     rng = np.random.default_rng(0)
     for _ in range(steps):

@@ -14,7 +14,7 @@ import pytest
 import scipy.linalg
 
 from rollrl.errors import InvalidInputError, NonConvexSurfaceError
-from rollrl.geometry import Ellipsoid, Sphere, StarSurface
+from rollrl.geometry import Ellipsoid, Sphere, StarSurface, ellipsoid_radius
 from rollrl.geometry.harmonics import (
     harmonic_indices,
     n_coefficients,
@@ -57,7 +57,7 @@ def angles(d):
 
 
 def ellipsoid_rho(d, axes=AXES):
-    return 1.0 / np.sqrt(np.sum((d / axes) ** 2, axis=-1))
+    return ellipsoid_radius(axes, d)
 
 
 def radial_rms(fit_radius, truth_rho, n_grid=48):

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollrl.errors import InvalidInputError
-from rollrl.geometry import Ellipsoid, Sphere, StarSurface
+from rollrl.geometry import Ellipsoid, Sphere, StarSurface, ellipsoid_radius
 from rollrl.geometry.harmonics import (
     degree_from_count,
     harmonic_indices,
@@ -125,8 +125,8 @@ def _project(rho_fn, degree: int) -> np.ndarray:
 
 def _ellipsoid_rho(a, b, c):
     def rho(u, v):
-        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)])
-        return 1.0 / np.sqrt((d[0] / a) ** 2 + (d[1] / b) ** 2 + (d[2] / c) ** 2)
+        d = np.stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)], axis=-1)
+        return ellipsoid_radius((a, b, c), d)
 
     return rho
 

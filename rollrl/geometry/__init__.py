@@ -4,7 +4,7 @@
 (:mod:`~rollrl.geometry.support`).
 """
 
-from rollrl.geometry.analytic import Cylinder, Ellipsoid, Plane, Sphere
+from rollrl.geometry.analytic import Cylinder, Ellipsoid, Plane, Sphere, ellipsoid_radius
 from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
@@ -28,6 +28,7 @@ __all__ = [
     "Surface",
     "SurfaceJet",
     "SurfaceOfRevolution",
+    "ellipsoid_radius",
     "n_coefficients",
     "real_sph_harm",
 ]

@@ -16,10 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 from rollrl._validation import as_array, directions, positive
+from rollrl.errors import InvalidInputError
 from rollrl.geometry.charts import direction_jet, direction_parameters
 from rollrl.geometry.surface import Surface, SurfaceJet
 
-__all__ = ["Cylinder", "Ellipsoid", "Plane", "Sphere"]
+__all__ = ["Cylinder", "Ellipsoid", "Plane", "Sphere", "ellipsoid_radius"]
 
 
 def _scaled_direction_jet(center: np.ndarray, scale, uv) -> SurfaceJet:
@@ -114,6 +115,39 @@ class Ellipsoid(Surface):
         n = directions("n", n)
         a2n = self.semi_axes**2 * n
         return self.center + a2n / np.sqrt(np.sum(n * a2n, axis=-1, keepdims=True))
+
+
+def ellipsoid_radius(semi_axes, d: np.ndarray, rotation: np.ndarray | None = None,
+                     center: np.ndarray | None = None) -> np.ndarray:
+    """ρ(d): distance from the origin along unit directions d [..., 3] to an ellipsoid, [...].
+
+    The ellipsoid of semi-axes A = diag(a, b, c) (m) placed by x ↦ R x + c_o (``rotation`` R
+    [3, 3], default I; ``center`` c_o [3] m, default 0) is (y − c_o)ᵀ M (y − c_o) = 1 with
+    M = R A⁻² Rᵀ; the ray t·d meets it at the larger root
+    t = (dᵀM c_o + √((dᵀM c_o)² − dᵀMd (c_oᵀM c_o − 1))) / dᵀMd, positive while the origin is
+    inside (c_oᵀM c_o < 1).  Unplaced (R = I, c_o = 0) it is 1/√((d_x/a)² + (d_y/b)² + (d_z/c)²),
+    the radius of the ellipsoid object families (:mod:`rollrl.envs.objects`).
+
+    Raises:
+        InvalidInputError: a semi-axis that is not positive, or an origin outside the body.
+    """
+    axes = as_array("semi_axes", semi_axes, (3,))
+    for i, a in enumerate(axes):
+        positive(f"semi_axes[{i}]", a)
+    d = np.asarray(d, dtype=np.float64)
+    if rotation is None and center is None:
+        return 1.0 / np.sqrt((d[..., 0] / axes[0]) ** 2 + (d[..., 1] / axes[1]) ** 2
+                             + (d[..., 2] / axes[2]) ** 2)
+    R = np.eye(3) if rotation is None else as_array("rotation", rotation, (3, 3))
+    c = np.zeros(3) if center is None else as_array("center", center, (3,))
+    M = R @ np.diag(1.0 / axes**2) @ R.T
+    inside = c @ M @ c - 1.0
+    if not inside < 0:
+        raise InvalidInputError(f"center: the origin must lie inside the placed ellipsoid "
+                                f"ellipsoid (c_oᵀ M c_o < 1), got {inside + 1:.6g}")
+    dMd = np.einsum("...i,ij,...j->...", d, M, d)
+    dMc = d @ (M @ c)
+    return (dMc + np.sqrt(dMc**2 - dMd * inside)) / dMd
 
 
 class Cylinder(Surface):
