@@ -20,6 +20,7 @@ from rollrl.envs import (
     GripperPhysics,
     RollingCore,
     RollingObject,
+    env_class,
     make_vec_env,
     make_vector_env,
     object_set,
@@ -33,7 +34,7 @@ from rollrl.geometry import Ellipsoid, ShapeBatch
 from rollrl.geometry.so3 import geodesic_angle, matrix_to_quat, random_rotations
 from rollrl.kinematics.plates import Plates
 
-# Every registered env, in the variants whose observation or reward differ.
+# The plate envs, in the variants whose observation or reward differ.
 CASES = [
     ("rollrl/PlateBall-v0", {}),
     ("rollrl/PlateBall-v0", {"position_goal": True, "goal_max_angle": 1.0}),
@@ -46,10 +47,38 @@ CASES = [
                              "position_goal": True}),
     ("rollrl/PlateRollMuJoCo-v0", {"object_set": "ellipsoids"}),
 ]
-IDS = [f"{e.split('/')[1]}{'-' + '-'.join(k) if k else ''}" for e, k in CASES]
-INFO_KEYS = {"orientation", "goal_orientation", "orientation_error", "is_success",
-             "plate_travel", "object_position", "contact_position", "steps", "singular",
-             "reward_progress", "reward_action", "reward_success", "reward_singular"}
+# Every registered env: the plate envs and PolyRoll's variants (test_contract_covers_...).
+CONTRACT = [*CASES,
+            ("rollrl/PolyRoll-v0", {}),
+            ("rollrl/PolyRoll-v0", {"object_set": "regular", "goal_rolls": [1, 3]}),
+            ("rollrl/PolyRoll-v0", {"object_set": "random", "split": "test"})]
+
+
+def _ids(cases) -> list[str]:
+    return [f"{e.split('/')[1]}{'-' + '-'.join(k) if k else ''}" for e, k in cases]
+
+
+IDS, CONTRACT_IDS = _ids(CASES), _ids(CONTRACT)
+_PLATE_INFO = {"orientation", "goal_orientation", "orientation_error", "is_success",
+               "plate_travel", "object_position", "contact_position", "steps", "singular",
+               "reward_progress", "reward_action", "reward_success", "reward_singular"}
+INFO_KEYS = {
+    "rollrl/PlateBall-v0": _PLATE_INFO,
+    "rollrl/PlateRoll-v0": _PLATE_INFO,
+    "rollrl/PlateRollMuJoCo-v0": _PLATE_INFO,
+    "rollrl/PolyRoll-v0": {"final_error", "position_error", "orientation_error", "is_success",
+                           "plate_travel", "configuration", "goal", "object", "object_name",
+                           "rolls", "steps", "invalid_action", "reward_progress",
+                           "reward_success", "reward_invalid", "reward_step"},
+}
+"""The info entries every step of an env gives."""
+
+
+def random_action(space, rng: np.random.Generator):
+    """A random action: any of a Discrete space's, or a Box's beyond its bounds by 20 %."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(rng.integers(space.n))
+    return rng.uniform(1.2 * space.low, 1.2 * space.high).astype(space.dtype)
 
 
 def rollout(env, seed: int, steps: int, action_seed: int = 0):
@@ -58,7 +87,7 @@ def rollout(env, seed: int, steps: int, action_seed: int = 0):
     obs, info = env.reset(seed=seed)
     out = [(obs, 0.0, False, info)]
     for _ in range(steps):
-        obs, r, term, trunc, info = env.step(rng.uniform(-1.2, 1.2, 2).astype(np.float32))
+        obs, r, term, trunc, info = env.step(random_action(env.action_space, rng))
         out.append((obs, r, term, info))
         if term or trunc:
             obs, info = env.reset()
@@ -71,7 +100,7 @@ def same_rollouts(a, b) -> None:
     for (o1, r1, t1, i1), (o2, r2, t2, i2) in zip(a, b, strict=True):
         np.testing.assert_array_equal(o1, o2)
         assert r1 == r2 and t1 == t2
-        np.testing.assert_array_equal(i1["orientation"], i2["orientation"])
+        np.testing.assert_equal(i1, i2)
 
 
 def test_registered():
@@ -105,7 +134,11 @@ def test_mujoco_env_agrees_with_the_analytic_env(family):
 
 
 # -- every env the same way ------------------------------------------------------------------------
-@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+def test_contract_covers_every_registered_env():
+    assert {e for e, _ in CONTRACT} == set(ENV_IDS) == set(INFO_KEYS)
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CONTRACT, ids=CONTRACT_IDS)
 def test_env_checkers(env_id, kwargs):
     env = gym.make(env_id, **kwargs)
     with warnings.catch_warnings():
@@ -114,7 +147,7 @@ def test_env_checkers(env_id, kwargs):
         sb3_check_env(env.unwrapped, warn=True)
 
 
-@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+@pytest.mark.parametrize(("env_id", "kwargs"), CONTRACT, ids=CONTRACT_IDS)
 def test_same_seed_determinism(env_id, kwargs):
     kw = {**kwargs, "max_steps": 12}
     a = rollout(gym.make(env_id, **kw), seed=7, steps=30)
@@ -124,35 +157,36 @@ def test_same_seed_determinism(env_id, kwargs):
     assert not np.array_equal(a[0][0], c[0][0])
 
 
-@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+@pytest.mark.parametrize(("env_id", "kwargs"), CONTRACT, ids=CONTRACT_IDS)
 def test_pickle_continues_identically(env_id, kwargs):
     env = gym.make(env_id, **kwargs).unwrapped
     env.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(4):
-        env.step(rng.uniform(-1, 1, 2))
+        env.step(random_action(env.action_space, rng))
     clone = pickle.loads(pickle.dumps(env))
     for _ in range(5):
-        a = rng.uniform(-1, 1, 2)
+        a = random_action(env.action_space, rng)
         o1, r1, *_ = env.step(a)
         o2, r2, *_ = clone.step(a)
         np.testing.assert_array_equal(o1, o2)
         assert r1 == r2
 
 
-@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
+@pytest.mark.parametrize(("env_id", "kwargs"), CONTRACT, ids=CONTRACT_IDS)
 def test_observations_finite_in_space_and_reward_terms_sum(env_id, kwargs):
     env = gym.make(env_id, **{**kwargs, "max_steps": 15})
     space = env.observation_space
     for obs, reward, _, info in rollout(env, seed=11, steps=40):
         assert obs.dtype == np.float32 and np.all(np.isfinite(obs)) and obs in space
-        assert INFO_KEYS <= set(info)
+        assert INFO_KEYS[env_id] <= set(info)
         terms = [v for k, v in info.items() if k.startswith("reward_")]
         assert reward == pytest.approx(sum(terms), abs=1e-12)
         assert np.isfinite(info["orientation_error"]) and 0 <= info["orientation_error"] <= np.pi
-        q, g = info["orientation"], info["goal_orientation"]
-        assert geodesic_angle(q, g) == pytest.approx(info["orientation_error"], abs=1e-9)
         assert info["plate_travel"] >= 0.0
+        if "goal_orientation" in info:  # the plate envs: θ is the geodesic angle to the goal
+            q, g = info["orientation"], info["goal_orientation"]
+            assert geodesic_angle(q, g) == pytest.approx(info["orientation_error"], abs=1e-9)
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=IDS)
@@ -164,7 +198,8 @@ def test_reset_options_are_honored(env_id, kwargs):
                "initial_position": [0.01, -0.02]}
     if kwargs.get("position_goal"):
         options["goal_position"] = [0.02, 0.0]
-    if "PlateRoll" in env_id:
+    takes_bodies = "object_set" in env_class(env_id).argument_names()  # PlateRoll's sets
+    if takes_bodies:
         options["object"] = 3
     obs, info = env.reset(seed=0, options=options)
     # MuJoCo settles the grasp at reset: the object turns by ≲ 1e-4 rad, contacts sink ~50 µm.
@@ -180,7 +215,7 @@ def test_reset_options_are_honored(env_id, kwargs):
     if kwargs.get("position_goal"):
         np.testing.assert_allclose(info["goal_position"], [0.02, 0.0])
         assert info["position_error"] == pytest.approx(np.hypot(0.01, 0.02), abs=tol)
-    if "PlateRoll" in env_id:
+    if takes_bodies:
         assert info["object"] == 3
         name = env.unwrapped.core.objects[5].name
         assert env.reset(options={"object": name})[1]["object"] == 5
@@ -345,7 +380,7 @@ def test_vec_env_seeding_and_batched_resets():
     with pytest.raises(AttributeError):
         a.set_attr("dt", 0.1)
     info = ra[3][0]
-    assert set(INFO_KEYS) <= set(info) and isinstance(info.copy(), dict)
+    assert _PLATE_INFO <= set(info) and isinstance(info.copy(), dict)
     info["extra"] = 1
     assert info["extra"] == 1
     assert pickle.loads(pickle.dumps(info))["extra"] == 1

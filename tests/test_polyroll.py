@@ -1,23 +1,18 @@
-"""``rollrl/PolyRoll-v0``: the env contract (checkers, determinism, pickling, reward terms), its
-action and observation semantics, the tipping planner, the vector-env fallback, training and
-the evaluation path."""
+"""``rollrl/PolyRoll-v0``: its action and observation semantics, the tipping planner, the
+vector-env fallback, training and the evaluation path (the env contract: tests/test_envs.py)."""
 
 from __future__ import annotations
 
 import json
 import pathlib
-import pickle
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import rollrl  # noqa: F401  (registers the envs)
-from rollrl.envs import ENV_IDS, PolyRollEnv, TippingPolicy, make_vec_env, poly_object_set
+from rollrl.envs import PolyRollEnv, TippingPolicy, make_vec_env, poly_object_set
 from rollrl.envs.vector import RollingVecEnv
 from rollrl.errors import InvalidInputError
 from rollrl.polyhedra import (
@@ -30,77 +25,10 @@ from rollrl.polyhedra import (
 
 ID = "rollrl/PolyRoll-v0"
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
-CASES = [{}, {"object_set": "regular", "goal_rolls": [1, 3]},
-         {"object_set": "random", "split": "test", "max_steps": 12}]
-IDS = ["mixed", "regular", "random-test"]
-INFO_KEYS = {"final_error", "position_error", "orientation_error", "is_success", "plate_travel",
-             "configuration", "goal", "object", "object_name", "rolls", "steps",
-             "invalid_action", "reward_progress", "reward_success", "reward_invalid",
-             "reward_step"}
 
 
-def rollout(env, seed: int, steps: int, action_seed: int = 0):
-    rng = np.random.default_rng(action_seed)
-    obs, info = env.reset(seed=seed)
-    out = [(obs, 0.0, False, info)]
-    for _ in range(steps):
-        obs, r, term, trunc, info = env.step(int(rng.integers(env.action_space.n)))
-        out.append((obs, r, term, info))
-        if term or trunc:
-            obs, info = env.reset()
-            out.append((obs, 0.0, False, info))
-    return out
-
-
-# -- the env contract ----------------------------------------------------------------------------
-def test_registered_with_a_string_entry_point():
-    assert ID in ENV_IDS and ID in gym.registry
-    assert isinstance(gym.registry[ID].entry_point, str)
-    assert gym.registry[ID].vector_entry_point is None
-
-
-@pytest.mark.parametrize("kwargs", CASES, ids=IDS)
-def test_env_checkers(kwargs):
-    env = gym.make(ID, **kwargs)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        gym_check_env(env.unwrapped)
-        sb3_check_env(env.unwrapped, warn=True)
-
-
-@pytest.mark.parametrize("kwargs", CASES, ids=IDS)
-def test_same_seed_determinism(kwargs):
-    a = rollout(gym.make(ID, **kwargs), seed=7, steps=60)
-    b = rollout(gym.make(ID, **kwargs), seed=7, steps=60)
-    for (o1, r1, t1, i1), (o2, r2, t2, i2) in zip(a, b, strict=True):
-        np.testing.assert_array_equal(o1, o2)
-        assert r1 == r2 and t1 == t2
-        np.testing.assert_array_equal(i1["configuration"], i2["configuration"])
-    c = rollout(gym.make(ID, **kwargs), seed=8, steps=1)
-    assert not np.array_equal(a[0][0], c[0][0])
-
-
-def test_pickle_continues_identically():
-    env = gym.make(ID).unwrapped
-    env.reset(seed=3)
-    for a in (0, 1, 2):
-        env.step(a)
-    clone = pickle.loads(pickle.dumps(env))
-    for a in (2, 0, 1, 3, 0):
-        o1, r1, *_ = env.step(a)
-        o2, r2, *_ = clone.step(a)
-        np.testing.assert_array_equal(o1, o2)
-        assert r1 == r2
-
-
-@pytest.mark.parametrize("kwargs", CASES, ids=IDS)
-def test_observations_finite_in_space_and_reward_terms_sum(kwargs):
-    env = gym.make(ID, **kwargs)
-    for obs, r, _, info in rollout(env, seed=1, steps=120):
-        assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
-        assert INFO_KEYS <= set(info)
-        terms = sum(v for k, v in info.items() if k.startswith("reward_"))
-        assert terms == pytest.approx(r, abs=1e-12)
+# The env contract (checkers, determinism, pickling, reward terms) is tests/test_envs.py's, over
+# every registered env.
 
 
 # -- semantics ------------------------------------------------------------------------------------
