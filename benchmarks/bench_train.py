@@ -1,7 +1,7 @@
 """PPO training throughput (env-steps/s) and where its time goes: env stepping, policy, update.
 
 Run:  PYTHONPATH=. .venv/bin/python benchmarks/bench_train.py [--configs configs/plateball.yaml
-      configs/plateroll.yaml configs/plateroll_wide.yaml] [--warmup 1] [--rollouts 3]
+      configs/plateroll_mixed.yaml configs/plateroll_wide.yaml] [--warmup 1] [--rollouts 3]
 
 Each config goes through the runner's own path (:func:`rollrl.training.config.load_config`,
 :func:`~rollrl.training.config.with_overrides` for ``total_timesteps``,
@@ -38,7 +38,7 @@ import torch  # noqa: E402
 from rollrl.training.config import load_config, with_overrides  # noqa: E402
 from rollrl.training.runner import build_model, make_training_env  # noqa: E402
 
-DEFAULT_CONFIGS = ["configs/plateball.yaml", "configs/plateroll.yaml",
+DEFAULT_CONFIGS = ["configs/plateball.yaml", "configs/plateroll_mixed.yaml",
                    "configs/plateroll_wide.yaml"]
 
 

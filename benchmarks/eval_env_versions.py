@@ -6,7 +6,8 @@ on: one fixed CF4 step per control step (``step_tolerance=None``), one F/T readi
 committed PlateRoll agent: 0.880, the figure of its ``eval-plateroll-test``); the defaults
 are the step-controlled truth, 10 readings per step and the Nano17 noise.
 
-    .venv/bin/python benchmarks/eval_env_versions.py --checkpoint checkpoints/plateroll-seed0
+    .venv/bin/python benchmarks/eval_env_versions.py \
+        --checkpoint checkpoints/ablations/plateroll-mixed-seed0
 
 prints one JSON line per env version with the agent's summary (mean action).
 """
@@ -27,7 +28,7 @@ LEGACY = {"step_tolerance": None, "sensor_rate": 1 / 0.15, "sensor_noise": "nois
 def main() -> None:
     """Evaluate the checkpoint on both env versions and print their summaries."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", default="checkpoints/plateroll-seed0")
+    parser.add_argument("--checkpoint", default="checkpoints/ablations/plateroll-mixed-seed0")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--versions", nargs="*", default=["legacy", "default"],
                         choices=["legacy", "default"])

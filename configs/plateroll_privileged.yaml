@@ -1,5 +1,5 @@
 # Ablation: the same task with the true orientation and shape observed (no sensing).
-inherit: plateroll.yaml
+inherit: plateroll_mixed.yaml
 name: plateroll-privileged
 env:
   kwargs:

@@ -249,7 +249,8 @@ def test_markers_and_claims_are_validated(tmp_path):
         report.replace_tables(text, {}, [], "README.md")
     ev = report._Evidence(ROOT)
     with pytest.raises(InvalidInputError, match="seed is 0, the row claims 5"):
-        ev.contender("plateroll-seed0", "eval-plateroll-test-stochastic-seed0", seed=5)
+        ev.contender("ablations/plateroll-mixed-seed0", "eval-plateroll-test-stochastic-seed0",
+                     seed=5)
     with pytest.raises(InvalidInputError, match="'planner' is not in"):
         ev.contender("plateroll-seed0", "eval-plateroll-test", "planner")
     with pytest.raises(InvalidInputError, match="does not exist"):

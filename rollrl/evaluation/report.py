@@ -151,17 +151,23 @@ def _plateball_tight_test(ev: _Evidence) -> str:
     return _full_table(ev, [(n, run, e, n) for n in ("agent", "continuation-replan", "random")])
 
 
+_MIXED = "ablations/plateroll-mixed-seed0"
+"""The former headline agent (mixed set, no clock), whose folder holds the contenders' runs."""
+
+
 def _plateroll_test(ev: _Evidence) -> str:
-    run, e = "plateroll-seed0", "eval-plateroll-test"
-    rows = [(n, run, e, n) for n in
-            ("agent", "continuation-reconstructed", "continuation-replan", "random")]
-    rows.append(("continuation (oracle: true shape and state)", run,
+    e = "eval-plateroll-test"
+    rows = [("agent: the headline (`plateroll.yaml`)", "plateroll-seed0", e, "agent"),
+            ("agent: the mixed-set agent (`plateroll_mixed.yaml`)", _MIXED, e, "agent")]
+    rows += [(n, _MIXED, e, n) for n in
+             ("continuation-reconstructed", "continuation-replan", "random")]
+    rows.append(("continuation (oracle: true shape and state)", _MIXED,
                  "eval-plateroll-test-oracle", "continuation"))
     return _full_table(ev, rows)
 
 
 def _plateroll_sampled(ev: _Evidence) -> str:
-    run = "plateroll-seed0"
+    run = _MIXED
     rows = [("mean action (the table above)",
              ev.contender(run, "eval-plateroll-test", deterministic=True))]
     sampled = []
@@ -180,10 +186,10 @@ def _plateroll_sampled(ev: _Evidence) -> str:
 def _plateroll_mujoco(ev: _Evidence) -> str:
     e = "eval-plateroll-mujoco-test"
     return _table(_FULL_HEADER, [
-        _full_row("agent", ev.contender("plateroll-seed0", e, deterministic=True)),
-        _full_row("random", ev.contender("plateroll-seed0", e, "random")),
-        _full_row("agent, sampled (`--stochastic --seed 0`)",
-                  ev.contender("plateroll-seed0", e + "-stochastic-seed0", seed=0,
+        _full_row("mixed-set agent", ev.contender(_MIXED, e, deterministic=True)),
+        _full_row("random", ev.contender(_MIXED, e, "random")),
+        _full_row("mixed-set agent, sampled (`--stochastic --seed 0`)",
+                  ev.contender(_MIXED, e + "-stochastic-seed0", seed=0,
                                deterministic=False)),
         _full_row("clock-feature agent (`plateroll-clock-seed0`)",
                   ev.contender("ablations/plateroll-clock-seed0", e, deterministic=True)),
@@ -192,8 +198,8 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
 
 _PLATEROLL_ABLATIONS = (
     # label, config, PPO steps, run folder
-    ("sensing + reconstruction (degree 4), the committed agent", "`plateroll.yaml`", "3 M",
-     "plateroll-seed0"),
+    ("sensing + reconstruction (degree 4), the mixed-set agent", "`plateroll_mixed.yaml`",
+     "3 M", _MIXED),
     ("privileged: true orientation, contacts and shape", "`plateroll_privileged.yaml`", "3 M",
      "ablations/plateroll-privileged-seed0"),
     ("no shape features: reconstruction at degree 0 (size only)", "`plateroll_noshape.yaml`",
@@ -202,7 +208,7 @@ _PLATEROLL_ABLATIONS = (
      "`plateroll_curriculum.yaml`", "3 M", "ablations/plateroll-curriculum-seed0"),
     ("recurrent: an LSTM of 64 units before the MLP (RecurrentPPO), resumed 1 M → 2 M",
      "`plateroll_recurrent.yaml`", "2 M", "ablations/plateroll-recurrent-seed0"),
-    ("the committed run resumed to 6 M steps", "`plateroll.yaml`, 6 M", "6 M",
+    ("the mixed-set run resumed to 6 M steps", "`plateroll_mixed.yaml`, 6 M", "6 M",
      "ablations/plateroll-6M-seed0"),
     ("4× the training objects (128 per family, 384)", "`plateroll_moreobjects.yaml`", "3 M",
      "ablations/plateroll-moreobjects-seed0"),
@@ -236,8 +242,8 @@ def _plateroll_ablations(ev: _Evidence) -> str:
 
 _PLATEROLL_SEEDS = (
     # label, [(seed, run, evaluation of plateroll-test, evaluation of the wide suite or None)]
-    ("committed config (degree 4)",
-     [(0, "plateroll-seed0", "eval-plateroll-test", "eval-plateroll-test-wide"),
+    ("mixed-set config (degree 4)",
+     [(0, _MIXED, "eval-plateroll-test", "eval-plateroll-test-wide"),
       (1, "sweeps/plateroll-shape-seed1", "eval-degree4", None)]),
     ("size only (degree 0)",
      [(0, "ablations/plateroll-noshape-seed0", "eval-plateroll-test",
@@ -268,6 +274,44 @@ def _plateroll_seeds(ev: _Evidence) -> str:
         body.append([label, _per_seed(test, seeds), _mean_std(test), wide_cell])
     return _table(("variant", "`plateroll-test` per seed", "mean ± sample std",
                    "`plateroll-test-wide` per seed"), body)
+
+
+_WIDE_SUITES = ("plateroll-test", "plateroll-test-wide", "plateroll-test-hard")
+
+_PLATEROLL_WIDE = (
+    # label, config, PPO steps, run folders by seed (each with eval-SUITE for _WIDE_SUITES)
+    ("the mixed-set config on the accurate env", "`plateroll_mixed.yaml`", "3 M",
+     {0: "ablations/plateroll-accurate-seed0"}),
+    ("wide set, the mixed-set observations", "`plateroll_wide.yaml`", "2 M",
+     {s: f"ablations/plateroll-wide-seed{s}" for s in (0, 1, 2)}),
+    ("+ the shape in the world frame (`shape_world`, `contact_curvature`)",
+     "`plateroll_wide_world.yaml`", "2 M", {0: "ablations/plateroll-wide-world-seed0"}),
+    ("hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_wide_hard.yaml`", "2 M",
+     {s: f"ablations/plateroll-wide-hard-seed{s}" for s in (0, 1)}),
+    ("spin episodes (`spin_fraction: 0.25`)", "`plateroll_wide_spin.yaml`", "2 M",
+     {s: f"ablations/plateroll-wide-spin-seed{s}" for s in (0, 1)}),
+    ("spin episodes + clock", "`plateroll_wide_spin_clock.yaml`", "2 M",
+     {s: f"ablations/plateroll-wide-spin-clock-seed{s}" for s in (0, 1, 2)}),
+    ("**clock** (`clock_periods: [8, 16, 32]`): the headline", "`plateroll.yaml`", "2 M",
+     {0: "plateroll-seed0", 1: "ablations/plateroll-seed1"}),
+)
+
+
+def _seeds_cell(values: list[float]) -> str:
+    """Per-seed values, and their mean ± sample std where there are two or more."""
+    listed = " / ".join(_rate(v) for v in values)
+    return f"{listed} → {_mean_std(values)}" if len(values) > 1 else listed
+
+
+def _plateroll_wide(ev: _Evidence) -> str:
+    body = []
+    for label, config, steps, runs in _PLATEROLL_WIDE:
+        cells = [_seeds_cell([ev.contender(run, f"eval-{suite}", deterministic=True)
+                              ["success_rate"] for run in runs.values()])
+                 for suite in _WIDE_SUITES]
+        body.append([label, config, steps, ", ".join(map(str, runs)), *cells])
+    return _table(("variant", "config", "PPO steps", "seeds",
+                   *(f"`{suite}`" for suite in _WIDE_SUITES)), body)
 
 
 _PLATEBALL_TIGHT_ABLATIONS = (
@@ -341,13 +385,13 @@ _HEADLINE = (
      "eval-plateball-tight-test", "continuation-replan"),
     ("plateroll-test", "PPO agent (sensing only)", "plateroll-seed0", "eval-plateroll-test",
      "agent"),
-    ("plateroll-test", "PPO agent + clock features", "ablations/plateroll-clock-seed0",
-     "eval-plateroll-test", "agent"),
-    ("plateroll-test", "continuation on the reconstruction, re-planning", "plateroll-seed0",
+    ("plateroll-test", "continuation on the reconstruction, re-planning (earlier env)", _MIXED,
      "eval-plateroll-test", "continuation-replan"),
-    ("plateroll-test", "continuation on the true shape (oracle)", "plateroll-seed0",
+    ("plateroll-test", "continuation on the true shape (oracle; earlier env)", _MIXED,
      "eval-plateroll-test-oracle", "continuation"),
-    ("plateroll-mujoco-test", "PPO agent (sensing only)", "plateroll-seed0",
+    ("plateroll-test-hard", "PPO agent (sensing only)", "plateroll-seed0",
+     "eval-plateroll-test-hard", "agent"),
+    ("plateroll-mujoco-test", "PPO agent (sensing only), the mixed-set agent", _MIXED,
      "eval-plateroll-mujoco-test", "agent"),
     ("polyroll-test", "PPO agent", "polyroll-seed0", "eval-polyroll-test", "agent"),
     ("polyroll-test", "tipping search", "polyroll-seed0", "eval-polyroll-test", "tipping"),
@@ -379,6 +423,7 @@ TABLES: dict[str, Callable[[_Evidence], str]] = {
     "plateroll-mujoco": _plateroll_mujoco,
     "plateroll-ablations": _plateroll_ablations,
     "plateroll-seeds": _plateroll_seeds,
+    "plateroll-wide": _plateroll_wide,
     "plateball-tight-ablations": _plateball_tight_ablations,
     "polyroll-test": _polyroll_test,
 }

@@ -1,22 +1,19 @@
-name: plateroll-wide-clock
+name: plateroll
 env:
   id: rollrl/PlateRoll-v0
   kwargs:
+    object_set: mixed
     split: train
-    object_set: wide
-    clock_periods:
-    - 8
-    - 16
-    - 32
+    privileged: false
+    dt: 0.15
+    max_speed: 0.1
+    max_steps: 100
+    success_threshold: 0.1
 policy:
   net_arch:
   - 128
   - 128
   activation: tanh
-  recurrent: false
-  lstm_hidden_size: 64
-  log_std_init: 0.0
-  asymmetric: false
 ppo:
   learning_rate: 0.0003
   n_steps: 64
@@ -29,7 +26,7 @@ ppo:
   vf_coef: 0.5
   max_grad_norm: 0.5
 train:
-  total_timesteps: 2000000
+  total_timesteps: 3000000
   n_envs: 128
   seed: 0
   eval_every: 500000
@@ -45,16 +42,3 @@ eval:
   - continuation-reconstructed
   - continuation-replan
   - random
-curriculum:
-  field: ''
-  start: 0.0
-  end: 0.0
-  steps: 0
-imitation:
-  demo_steps: 0
-  n_envs: 64
-  planner:
-    method: continuation
-  epochs: 20
-  batch_size: 256
-  learning_rate: 0.001
