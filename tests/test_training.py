@@ -358,8 +358,19 @@ def test_initial_action_noise_is_configurable(tiny_config):
     assert torch.allclose(model.policy.log_std, torch.full((2,), -2.0))
 
 
+def _env_for(suite, contender: str, env_kwargs: dict):
+    """The env a contender runs the suite in, for a checkpoint trained on ``env_kwargs`` (read
+    as eval.py reads a checkpoint's config: ``ExperimentConfig.env.config``)."""
+    import gymnasium as gym
+
+    from rollrl.evaluation.headtohead import contender_config
+    from rollrl.training.config import EnvConfig
+
+    own = EnvConfig(suite.env_id, env_kwargs).config
+    return gym.make(suite.env_id, config=contender_config(suite, contender, own))
+
+
 def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
-    from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite
 
     kwargs = {"planner": "continuation", "residual": True}
@@ -371,7 +382,6 @@ def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
 
 
 def test_plate_suites_fix_the_task_whatever_the_agent_trained_on():
-    from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite
 
     trained_on = {"objects_per_family": 40, "shape_degree": 0, "max_steps": 300,
