@@ -1,4 +1,4 @@
-name: plateroll-wide-clock
+name: plateroll-wide-clock-noshape
 env:
   id: rollrl/PlateRoll-v0
   kwargs:
@@ -8,6 +8,7 @@ env:
     - 8
     - 16
     - 32
+    shape_degree: 0
 policy:
   net_arch:
   - 128

@@ -158,6 +158,8 @@ _MIXED = "ablations/plateroll-mixed-seed0"
 def _plateroll_test(ev: _Evidence) -> str:
     e = "eval-plateroll-test"
     rows = [("agent: the headline (`plateroll.yaml`)", "plateroll-seed0", e, "agent"),
+            ("agent: the headline with the shape at degree 4 (`plateroll_wide_clock.yaml`)",
+             "ablations/plateroll-wide-clock-seed0", e, "agent"),
             ("agent: the mixed-set agent (`plateroll_mixed.yaml`)", _MIXED, e, "agent")]
     rows += [(n, _MIXED, e, n) for n in
              ("continuation-reconstructed", "continuation-replan", "random")]
@@ -292,8 +294,10 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-wide-spin-seed{s}" for s in (0, 1)}),
     ("spin episodes + clock", "`plateroll_wide_spin_clock.yaml`", "2 M",
      {s: f"ablations/plateroll-wide-spin-clock-seed{s}" for s in (0, 1, 2)}),
-    ("**clock** (`clock_periods: [8, 16, 32]`): the headline", "`plateroll.yaml`", "2 M",
-     {0: "plateroll-seed0", 1: "ablations/plateroll-seed1"}),
+    ("clock (`clock_periods: [8, 16, 32]`)", "`plateroll_wide_clock.yaml`", "2 M",
+     {s: f"ablations/plateroll-wide-clock-seed{s}" for s in (0, 1, 2)}),
+    ("**the headline**: clock, the shape's size only (`shape_degree: 0`)", "`plateroll.yaml`",
+     "2 M", {0: "plateroll-seed0"}),
 )
 
 
