@@ -370,6 +370,22 @@ def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
     assert not planner_env.unwrapped.core.residual and planner_env.unwrapped.core.planner is None
 
 
+def test_planner_contenders_plan_on_the_reconstructors_degree_not_the_agents_observation():
+    from rollrl.envs.sensing_estimate import SensingConfig
+    from rollrl.evaluation.headtohead import _env_for
+    from rollrl.evaluation.suites import get_suite
+
+    suite = get_suite("plateroll-test")
+    size_only = {"shape_degree": 0}  # the headline agent observes the size only
+    agent = _env_for(suite, "agent", size_only).unwrapped.core
+    planner = _env_for(suite, "continuation-replan", size_only).unwrapped.core
+    assert agent.shape_degree == 0 and agent.sensing.config.shape_degree == 0
+    default = SensingConfig.shape_degree
+    assert default > 0 and planner.sensing.config.shape_degree == default
+    # The planner's model is a fit of that degree: (N + 1)² coefficients, not a sphere's one.
+    assert planner.sensing.p == (default + 1) ** 2
+
+
 def test_plate_suites_fix_the_task_whatever_the_agent_trained_on():
     from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite

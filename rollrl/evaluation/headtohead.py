@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.envs.plate_roll import PlateRollConfig
+from rollrl.envs.sensing_estimate import SensingConfig
 from rollrl.evaluation.contenders import make_contender, spec
 from rollrl.evaluation.episodes import EpisodeRecord, run_episodes
 from rollrl.evaluation.output import write_output_folder
@@ -62,6 +63,11 @@ def _env_for(suite: Suite, contender: str, env_kwargs: dict, render: bool = Fals
                       else spec(contender).privileged or config.observation.privileged)
         config = replace(config, observation=replace(config.observation,
                                                      privileged=bool(privileged)))
+        if spec(contender).name != "agent":
+            # shape_degree is the agent's observation (the headline observes the size only);
+            # a planner on the reconstruction plans on the reconstructor's default degree.
+            config = replace(config, sensing=replace(
+                config.sensing, shape_degree=SensingConfig.shape_degree))
     return gym.make(suite.env_id, config=config, **render_kwargs)
 
 
