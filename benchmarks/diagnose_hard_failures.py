@@ -44,7 +44,7 @@ import numpy as np
 import yaml
 
 import rollrl  # noqa: F401  (registers the envs)
-from rollrl.envs.objects import aspect_ratio, long_axis
+from rollrl.envs.objects import aspect_ratio, elongation, long_axis
 from rollrl.evaluation.suites import env_config, get_suite
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_matrix, quat_to_rotvec
 
@@ -106,8 +106,16 @@ def main() -> None:
         print(f"\n{contender}: {s.mean():.3f} ± {np.sqrt(s.mean() * (1 - s.mean()) / len(s)):.3f}"
               f" (n={len(s)})")
         print("  " + " | ".join(_bins(asp, s, [1, 1.5, 2, 2.5, 3, 4.5], "aspect")))
+        family = np.array([r["object"].split("/")[0] for r in rr])
+        print("  by family: " + " | ".join(
+            f"{f} {s[family == f].mean():.2f} (n={(family == f).sum()})"
+            for f in dict.fromkeys(sorted(family))))
         m = asp >= args.aspect
+        kind = np.array([elongation(bodies[r["object"]][1]) for r in rr])
         if m.any():
+            print(f"  aspect ≥ {args.aspect:g}, by the body's form: " + " | ".join(
+                f"{k} {s[m & (kind == k)].mean():.2f} (n={(m & (kind == k)).sum()})"
+                for k in ("prolate", "oblate") if (m & (kind == k)).any()))
             print(f"  aspect ≥ {args.aspect:g}, by the goal's |a_long·e_z|: " + " | ".join(
                 _bins(up[m], s[m], [0, 0.5, 0.8, 0.95, 1.0001], "")))
         if contender == "agent" and args.planner:

@@ -316,3 +316,29 @@ def test_the_vector_envs_take_a_typed_config():
     np.testing.assert_array_equal(venv.reset(), flat.reset())
     venv.close()
     flat.close()
+
+
+def test_elongation_names_cigars_prolate_and_discs_oblate_from_axes_or_moments():
+    from rollrl.envs.objects import (
+        RollingObject,
+        _ellipsoid_rho,
+        _project,
+        elongation,
+        radial_moment,
+    )
+    from rollrl.geometry import Ellipsoid
+
+    def body(axes):
+        return RollingObject("t", "ellipsoids", Ellipsoid(axes), axes,
+                             _project(_ellipsoid_rho(*axes), 6), max(axes), True)
+
+    cigar, disc = body((0.012, 0.015, 0.045)), body((0.012, 0.040, 0.045))
+    assert elongation(cigar) == "prolate" and elongation(disc) == "oblate"
+    # Without the semi-axes the radial moment decides, and agrees on these clear cases.
+    for b, want in ((cigar, "prolate"), (disc, "oblate")):
+        assert elongation(dataclasses.replace(b, semi_axes=None)) == want
+    # The moment's eigenvectors are the semi-axes (the longest last): the disc's two long axes
+    # span the y–z plane, its short one is x.
+    vals, vecs = radial_moment(disc)
+    assert np.all(np.diff(vals) > 0)
+    np.testing.assert_allclose(np.abs(vecs[:, 0]), [1.0, 0.0, 0.0], atol=1e-9)

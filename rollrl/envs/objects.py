@@ -184,17 +184,11 @@ def min_radius(obj: RollingObject) -> float:
     return float(_grid_radius(obj).min())
 
 
-def long_axis(obj: RollingObject) -> np.ndarray:
-    """The body-frame unit long axis [3]: the top eigenvector of M = ∮ ρ(d)² d dᵀ dΩ.
+def radial_moment(obj: RollingObject) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending, m⁴) [3] and body-frame eigenvectors [3, 3] (columns) of M.
 
-    M is the second moment of the radial function over directions (for an ellipsoid its
-    eigenvectors are the semi-axes, the largest first); quadrature of degree 16.  Its sign is
-    arbitrary.
-
-    Example:
-        >>> body = object_set("ellipsoids").objects[0]
-        >>> int(np.argmax(np.abs(long_axis(body)))) == int(np.argmax(body.semi_axes))
-        True
+    M = ∮ ρ(d)² d dᵀ dΩ is the second moment of the radial function over directions.  For an
+    ellipsoid the eigenvectors are its semi-axes, ordered as they are; quadrature of degree 16.
     """
     f = obj.coefficients
     Y = real_sph_harm(degree_from_count(f.shape[0]), _MOMENT_Q.u, _MOMENT_Q.v).value
@@ -202,7 +196,35 @@ def long_axis(obj: RollingObject) -> np.ndarray:
     d = np.stack([np.cos(_MOMENT_Q.v) * np.cos(_MOMENT_Q.u),
                   np.cos(_MOMENT_Q.v) * np.sin(_MOMENT_Q.u), np.sin(_MOMENT_Q.v)], -1)
     M = np.einsum("g,gi,gj->ij", _MOMENT_Q.weight * rho**2, d, d)
-    return np.linalg.eigh(M)[1][:, -1]
+    return np.linalg.eigh(M)
+
+
+def long_axis(obj: RollingObject) -> np.ndarray:
+    """The body-frame unit long axis [3]: the top eigenvector of :func:`radial_moment`'s M.
+
+    Its sign is arbitrary.
+
+    Example:
+        >>> body = object_set("ellipsoids").objects[0]
+        >>> int(np.argmax(np.abs(long_axis(body)))) == int(np.argmax(body.semi_axes))
+        True
+    """
+    return radial_moment(obj)[1][:, -1]
+
+
+def elongation(obj: RollingObject) -> str:
+    """A body's form: "prolate" (cigar-like) or "oblate" (disc-like).
+
+    Its principal radii r₁ ≤ r₂ ≤ r₃ (an ellipsoid's semi-axes, else the square roots of
+    :func:`radial_moment`'s eigenvalues, monotone in them) are prolate when r₃/r₂ > r₂/r₁.
+
+    Example:
+        >>> elongation(object_set("ellipsoids").objects[0]) in ("prolate", "oblate")
+        True
+    """
+    r = (np.sort(obj.semi_axes) if obj.semi_axes is not None
+         else np.sqrt(radial_moment(obj)[0]))
+    return "prolate" if r[2] / r[1] > r[1] / r[0] else "oblate"
 
 
 def is_hard(obj: RollingObject) -> bool:
