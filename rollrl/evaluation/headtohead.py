@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.envs.plate_roll import PlateRollConfig
+from rollrl.envs.sensing_estimate import SensingConfig
 from rollrl.envs.task import EnvConfig
 from rollrl.evaluation.contenders import make_contender, spec
 from rollrl.evaluation.episodes import EpisodeRecord, run_episodes
@@ -56,15 +57,21 @@ def contender_config(suite: Suite, contender: str, own: EnvConfig | None = None)
     The suite's config over ``own`` (a checkpoint's own env config,
     :meth:`~rollrl.evaluation.suites.Suite.env_config`).  The agent sees what it was trained
     on; a planner or baseline drives the plates alone (a residual agent's in-env planner is
-    dropped), and a privileged one sees the truth.
+    dropped), a privileged one sees the truth, and one on the reconstruction plans on the
+    reconstructor's default degree (not the agent's observed ``shape_degree``).
     """
     config = suite.env_config(own)
     if spec(contender).name == "agent":
         return config
     if hasattr(config, "planner"):
         config = replace(config, planner=None, residual=False)
-    if isinstance(config, PlateRollConfig) and spec(contender).privileged:
-        config = replace(config, observation=replace(config.observation, privileged=True))
+    if isinstance(config, PlateRollConfig):
+        if spec(contender).privileged:
+            config = replace(config, observation=replace(config.observation, privileged=True))
+        # shape_degree is the agent's observation (the headline observes the size only); a
+        # planner on the reconstruction plans on the reconstructor's default degree.
+        config = replace(config, sensing=replace(config.sensing,
+                                                 shape_degree=SensingConfig.shape_degree))
     return config
 
 
