@@ -297,7 +297,7 @@ _PLATEROLL_WIDE = (
     ("clock (`clock_periods: [8, 16, 32]`)", "`plateroll_wide_clock.yaml`", "2 M",
      {s: f"ablations/plateroll-wide-clock-seed{s}" for s in (0, 1, 2)}),
     ("**the headline**: clock, the shape's size only (`shape_degree: 0`)", "`plateroll.yaml`",
-     "2 M", {0: "plateroll-seed0"}),
+     "2 M", {0: "plateroll-seed0", 1: "ablations/plateroll-seed1", 2: "ablations/plateroll-seed2"}),
 )
 
 
