@@ -160,10 +160,12 @@ def _plateroll_test(ev: _Evidence) -> str:
     rows = [("agent: the headline (`plateroll.yaml`)", "plateroll-seed0", e, "agent"),
             ("agent: the headline with the shape at degree 4 (`plateroll_wide_clock.yaml`)",
              "ablations/plateroll-wide-clock-seed0", e, "agent"),
-            ("agent: the mixed-set agent (`plateroll_mixed.yaml`)", _MIXED, e, "agent")]
-    rows += [(n, _MIXED, e, n) for n in
+            ("agent: the mixed-set agent (`plateroll_mixed.yaml`; earlier env)", _MIXED, e,
+             "agent")]
+    rows.append(("continuation-replan", "plateroll-seed0", e, "continuation-replan"))
+    rows += [(f"{n} (earlier env)", _MIXED, e, n) for n in
              ("continuation-reconstructed", "continuation-replan", "random")]
-    rows.append(("continuation (oracle: true shape and state)", _MIXED,
+    rows.append(("continuation (oracle: true shape and state; earlier env)", _MIXED,
                  "eval-plateroll-test-oracle", "continuation"))
     return _full_table(ev, rows)
 
@@ -188,6 +190,8 @@ def _plateroll_sampled(ev: _Evidence) -> str:
 def _plateroll_mujoco(ev: _Evidence) -> str:
     e = "eval-plateroll-mujoco-test"
     return _table(_FULL_HEADER, [
+        _full_row("headline agent (`plateroll.yaml`; 50 episodes)",
+                  ev.contender("plateroll-seed0", e, deterministic=True)),
         _full_row("mixed-set agent", ev.contender(_MIXED, e, deterministic=True)),
         _full_row("random", ev.contender(_MIXED, e, "random")),
         _full_row("mixed-set agent, sampled (`--stochastic --seed 0`)",
@@ -389,13 +393,13 @@ _HEADLINE = (
      "eval-plateball-tight-test", "continuation-replan"),
     ("plateroll-test", "PPO agent (sensing only)", "plateroll-seed0", "eval-plateroll-test",
      "agent"),
-    ("plateroll-test", "continuation on the reconstruction, re-planning (earlier env)", _MIXED,
+    ("plateroll-test", "continuation on the reconstruction, re-planning", "plateroll-seed0",
      "eval-plateroll-test", "continuation-replan"),
     ("plateroll-test", "continuation on the true shape (oracle; earlier env)", _MIXED,
      "eval-plateroll-test-oracle", "continuation"),
     ("plateroll-test-hard", "PPO agent (sensing only)", "plateroll-seed0",
      "eval-plateroll-test-hard", "agent"),
-    ("plateroll-mujoco-test", "PPO agent (sensing only), the mixed-set agent", _MIXED,
+    ("plateroll-mujoco-test", "PPO agent (sensing only; 50 episodes)", "plateroll-seed0",
      "eval-plateroll-mujoco-test", "agent"),
     ("polyroll-test", "PPO agent", "polyroll-seed0", "eval-polyroll-test", "agent"),
     ("polyroll-test", "tipping search", "polyroll-seed0", "eval-polyroll-test", "tipping"),
