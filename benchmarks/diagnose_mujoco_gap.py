@@ -26,7 +26,8 @@ Options to test a cause (diagnosis only; the suites and the env's defaults are u
 upper plate's carriage mass; ``--episodes 0`` runs the analytic closed loop only.  Figures in
 docs/results.md, *In MuJoCo physics*.
 
-    .venv/bin/python benchmarks/diagnose_mujoco_gap.py checkpoints/plateroll-seed0 \\
+    .venv/bin/python benchmarks/diagnose_mujoco_gap.py \\
+        checkpoints/ablations/plateroll-mixed-seed0 \\
         checkpoints/ablations/plateroll-wide-spin-clock-seed0 --episodes 24
 """
 
@@ -40,14 +41,15 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.dynamics.plates_forces import contact_axis_ratio
 from rollrl.envs.mujoco_config import MuJoCoGripperConfig
-from rollrl.evaluation.suites import env_config, get_suite
+from rollrl.evaluation.headtohead import contender_config
+from rollrl.evaluation.suites import get_suite
 from rollrl.geometry.so3 import matrix_to_quat
 from rollrl.training.checkpoint import load_agent
+from rollrl.training.config import load_config
 
 
 def angle(R: np.ndarray) -> float:
@@ -59,9 +61,8 @@ def angle(R: np.ndarray) -> float:
 def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None):
     """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task)."""
     suite = get_suite(suite_name)
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
-    kwargs = {k: v for k, v in cfg["env"]["kwargs"].items() if k != "split"}
-    env = gym.make(suite.env_id, config=env_config(suite, kwargs))
+    own = load_config(run / "config.yaml", check_env=False).env.config
+    env = gym.make(suite.env_id, config=contender_config(suite, "agent", own))
     if mujoco_config is not None:  # before the first reset builds a model
         env.unwrapped.core.physics.config = mujoco_config
     return env, suite

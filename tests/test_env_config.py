@@ -24,7 +24,7 @@ from rollrl.envs import (
 from rollrl.envs.task import TaskConfig
 from rollrl.envs.vector import ENV_CLASSES, make_vec_env
 from rollrl.errors import InvalidInputError
-from rollrl.evaluation.suites import SUITES, env_config
+from rollrl.evaluation.suites import SUITES
 from rollrl.geometry.so3 import matrix_to_quat, quat_to_rotvec
 
 
@@ -197,24 +197,47 @@ def test_env_ids_come_from_the_one_registry():
 
 def test_suites_pin_the_env_defaults_and_resolve_to_typed_configs():
     ball, roll = SUITES["plateball-test"], SUITES["plateroll-test"]
-    assert env_config(ball) == PlateBallConfig()
-    assert env_config(roll) == PlateRollConfig.from_kwargs(split="test")
+    assert ball.env_config() == PlateBallConfig()
+    assert roll.env_config() == PlateRollConfig.from_kwargs(split="test")
     # A checkpoint's own task settings are overridden by the suite's; the rest are kept.
-    c = env_config(roll, {"dt": 0.3, "max_steps": 7, "shape_degree": 2})
+    c = roll.env_config(PlateRollConfig.from_kwargs(dt=0.3, max_steps=7, shape_degree=2))
     assert (c.task.dt, c.task.max_steps, c.sensing.shape_degree) == (
         TaskConfig().dt, PlateRollConfig().task.max_steps, 2)
-    assert env_config(SUITES["polyroll-test"]) == PolyRollConfig(split="test")
+    poly = SUITES["polyroll-test"]
+    assert poly.env_config() == PolyRollConfig(split="test")
     # PolyRoll's success threshold is read from its config, with no env built (eval.py).
-    assert env_config(SUITES["polyroll-test"], {"size": 0.04}).task.success_threshold == 0.01
-    # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws.
-    assert env_config(roll, {"hard_weight": 4.0}).objects.hard_weight == 1.0
-    assert env_config(roll, {"spin_fraction": 0.3}).task.spin_fraction == 0.0  # and spin episodes
-    for suite in ("plateroll-test", "plateroll-mujoco-test", "plateball-test"):  # a training rule
-        assert env_config(SUITES[suite], {"max_friction_ratio": 0.8}).task.max_friction_ratio \
-            is None
-    # A typed own config resolves as its flat arguments do.
-    own = PlateRollConfig.from_kwargs(dt=0.3, shape_degree=2, world_shape=True)
-    assert env_config(roll, own) == env_config(roll, own.to_kwargs())
+    assert poly.env_config(PolyRollConfig(size=0.04)).task.success_threshold == 0.01
+    # A checkpoint trained with hard bodies oversampled is judged on the suite's own draws,
+    # and without its spin episodes, training split or object file.
+    own = PlateRollConfig.from_kwargs(hard_weight=4.0, spin_fraction=0.3, split="train",
+                                      objects="bodies.yaml")
+    assert roll.env_config(own).objects == roll.config.objects
+    assert roll.env_config(own).task.spin_fraction == 0.0
+    for suite in ("plateroll-test", "plateroll-mujoco-test"):  # a training rule, pinned off
+        own = PlateRollConfig.from_kwargs(max_friction_ratio=0.8)
+        assert SUITES[suite].env_config(own).task.max_friction_ratio is None
+    assert SUITES["plateball-test"].env_config(
+        PlateBallConfig.from_kwargs(max_friction_ratio=0.8)).task.max_friction_ratio is None
+    # A PlateRoll agent's analytic physics runs the MuJoCo suite in MuJoCo, its grasp kept.
+    own = PlateRollConfig.from_kwargs(grasp_force=4.0)
+    physics = SUITES["plateroll-mujoco-test"].env_config(own).physics
+    assert (physics.backend, physics.grasp_force) == ("mujoco", 4.0)
+    with pytest.raises(InvalidInputError, match="must be a PlateRollConfig, got PlateBallConfig"):
+        roll.env_config(PlateBallConfig())
+
+
+def test_a_checkpoints_flat_env_kwargs_are_read_once_with_the_envs_strict_errors():
+    from rollrl.training.config import EnvConfig as RunEnv
+
+    own = RunEnv("rollrl/PlateRoll-v0", {"split": "train", "dt": 0.3, "world_shape": True})
+    assert own.config == PlateRollConfig.from_kwargs(split="train", dt=0.3, world_shape=True)
+    assert RunEnv("rollrl/PlateRollMuJoCo-v0", {}).config.physics.backend == "mujoco"
+    with pytest.raises(InvalidInputError, match="unknown argument 'shape_dgree'"):
+        _ = RunEnv("rollrl/PlateRoll-v0", {"shape_dgree": 2}).config
+    with pytest.raises(InvalidInputError, match="max_steps must be an integer"):
+        _ = RunEnv("rollrl/PlateBall-v0", {"max_steps": 0}).config
+    with pytest.raises(InvalidInputError, match="not registered"):
+        _ = RunEnv("rollrl/Nope-v0", {}).config
 
 
 def test_each_suite_is_its_envs_defaults_with_its_changes():
@@ -237,7 +260,7 @@ def test_each_suite_is_its_envs_defaults_with_its_changes():
     assert set(SUITES) == set(want)
     for name, suite in SUITES.items():
         assert suite.config == want[name], name
-        assert env_config(suite) == suite.config, name
+        assert suite.env_config() == suite.config, name
 
 
 def test_a_suite_may_change_only_what_it_pins():
@@ -323,6 +346,32 @@ def test_the_vector_envs_take_a_typed_config():
     np.testing.assert_array_equal(venv.reset(), flat.reset())
     venv.close()
     flat.close()
+
+
+def test_elongation_names_cigars_prolate_and_discs_oblate_from_axes_or_moments():
+    from rollrl.envs.objects import (
+        RollingObject,
+        _ellipsoid_rho,
+        _project,
+        elongation,
+        radial_moment,
+    )
+    from rollrl.geometry import Ellipsoid
+
+    def body(axes):
+        return RollingObject("t", "ellipsoids", Ellipsoid(axes), axes,
+                             _project(_ellipsoid_rho(*axes), 6), max(axes), True)
+
+    cigar, disc = body((0.012, 0.015, 0.045)), body((0.012, 0.040, 0.045))
+    assert elongation(cigar) == "prolate" and elongation(disc) == "oblate"
+    # Without the semi-axes the radial moment decides, and agrees on these clear cases.
+    for b, want in ((cigar, "prolate"), (disc, "oblate")):
+        assert elongation(dataclasses.replace(b, semi_axes=None)) == want
+    # The moment's eigenvectors are the semi-axes (the longest last): the disc's two long axes
+    # span the y–z plane, its short one is x.
+    vals, vecs = radial_moment(disc)
+    assert np.all(np.diff(vals) > 0)
+    np.testing.assert_allclose(np.abs(vecs[:, 0]), [1.0, 0.0, 0.0], atol=1e-9)
 
 
 def test_max_friction_ratio_ends_an_episode_where_the_ratio_rises_past_it_and_nothing_else():

@@ -358,8 +358,19 @@ def test_initial_action_noise_is_configurable(tiny_config):
     assert torch.allclose(model.policy.log_std, torch.full((2,), -2.0))
 
 
+def _env_for(suite, contender: str, env_kwargs: dict):
+    """The env a contender runs the suite in, for a checkpoint trained on ``env_kwargs`` (read
+    as eval.py reads a checkpoint's config: ``ExperimentConfig.env.config``)."""
+    import gymnasium as gym
+
+    from rollrl.evaluation.headtohead import contender_config
+    from rollrl.training.config import EnvConfig
+
+    own = EnvConfig(suite.env_id, env_kwargs).config
+    return gym.make(suite.env_id, config=contender_config(suite, contender, own))
+
+
 def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
-    from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite
 
     kwargs = {"planner": "continuation", "residual": True}
@@ -370,8 +381,22 @@ def test_planner_contenders_do_not_inherit_a_residual_agents_planner():
     assert not planner_env.unwrapped.core.residual and planner_env.unwrapped.core.planner is None
 
 
+def test_planner_contenders_plan_on_the_reconstructors_degree_not_the_agents_observation():
+    from rollrl.envs.sensing_estimate import SensingConfig
+    from rollrl.evaluation.suites import get_suite
+
+    suite = get_suite("plateroll-test")
+    size_only = {"shape_degree": 0}  # the headline agent observes the size only
+    agent = _env_for(suite, "agent", size_only).unwrapped.core
+    planner = _env_for(suite, "continuation-replan", size_only).unwrapped.core
+    assert agent.shape_degree == 0 and agent.sensing.config.shape_degree == 0
+    default = SensingConfig.shape_degree
+    assert default > 0 and planner.sensing.config.shape_degree == default
+    # The planner's model is a fit of that degree: (N + 1)² coefficients, not a sphere's one.
+    assert planner.sensing.p == (default + 1) ** 2
+
+
 def test_plate_suites_fix_the_task_whatever_the_agent_trained_on():
-    from rollrl.evaluation.headtohead import _env_for
     from rollrl.evaluation.suites import get_suite
 
     trained_on = {"objects_per_family": 40, "shape_degree": 0, "max_steps": 300,
