@@ -158,7 +158,7 @@ class RollingCore:
         self.prev_position_error = np.zeros(B)
         self.travel = np.zeros(B)
         self.last_action = np.zeros((B, 2))
-        self.slipped = np.zeros(B, dtype=bool)  # max_friction_ratio passed since the reset
+        self.over_ratio = np.zeros(B, dtype=bool)  # max_friction_ratio passed since the reset
         self.error = np.zeros(B)
         self.est_error = np.zeros(B)
         # Planner cost-to-go shaping (rollrl.envs.cost_to_go): the mean radius of every body.
@@ -375,7 +375,7 @@ class RollingCore:
         self.t[rows] = 0
         self.travel[rows] = 0.0
         self.last_action[rows] = 0.0
-        self.slipped[rows] = False
+        self.over_ratio[rows] = False
         if self.sensing is not None:
             self.sensing.reset(rows, self.physics, self.key, self._noise_counter())
         self._errors(rows)
@@ -566,7 +566,7 @@ class RollingCore:
         self.last_action = a
         if task.max_friction_ratio is not None:
             ratio = contact_axis_ratio(*self.physics.contacts(), strict=False)
-            self.slipped |= (ratio > task.max_friction_ratio) & (ratio > ratio0)
+            self.over_ratio |= (ratio > task.max_friction_ratio) & (ratio > ratio0)
         singular = self._stopped()
         self._errors()
         pos_err = self._position_error()
@@ -599,7 +599,7 @@ class RollingCore:
 
     def _stopped(self) -> np.ndarray:
         """Sub-envs ended by the singularity rule or by ``max_friction_ratio``, bool [B]."""
-        return self.physics.singular() | self.slipped
+        return self.physics.singular() | self.over_ratio
 
     def _advance(self, v: np.ndarray) -> None:
         """Move the plates at v [B, 2] for one control step; sense at the sensor's rate.
