@@ -302,6 +302,8 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-wide-clock-seed{s}" for s in (0, 1, 2)}),
     ("**the headline**: clock, the shape's size only (`shape_degree: 0`)", "`plateroll.yaml`",
      "2 M", {0: "plateroll-seed0", 1: "ablations/plateroll-seed1", 2: "ablations/plateroll-seed2"}),
+    ("the headline + spin episodes (`spin_fraction: 0.25`)", "`plateroll_spin.yaml`", "2 M",
+     {s: f"ablations/plateroll-spin-seed{s}" for s in (0, 1)}),
 )
 
 
