@@ -250,8 +250,9 @@ class Plates(DriftlessSystem):
     def _numpy_rows(self, surface, rows, saved, x, u, h, doubling, out, coarse, err) -> bool:
         """Redo ``rows`` of a kernel call on ``surface`` on the numpy path; False if it raised.
 
-        In place. ``saved``: the slots before the call (those rows' are put back first, so the numpy
-        path sees the warm starts the whole-batch numpy path would have seen).
+        Written in place.  ``saved``: the slots before the call (those rows' are put back
+        first, so the numpy path sees the warm starts the whole-batch numpy path would have
+        seen).
         """
         surface.restore_slots(saved, rows)
         sub = copy.copy(self)
