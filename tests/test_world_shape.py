@@ -209,6 +209,39 @@ def test_world_fields_need_a_body():
                     sensing=None, shape_degree=None, world_shape=True)
 
 
+
+@pytest.mark.parametrize("privileged", [False, True])
+def test_observed_degree_keeps_the_leading_coefficients_of_the_same_fit(privileged):
+    # Degree 4 fitted, degree 0 observed: the same rollout (the observation does not act on the
+    # physics or the fit), the same world fields, and ``shape`` the fit's first coefficient.
+    full = _rolled(privileged, shape_degree=4)
+    size = _rolled(privileged, shape_degree=4, shape_observed_degree=0)
+    Lf, Ls = full.layout, size.layout
+    assert Ls.slices["shape"].stop - Ls.slices["shape"].start == 1
+    assert Lf.size - Ls.size == 24
+    np.testing.assert_array_equal(size.physics.rotation(), full.physics.rotation())
+    of, os_ = full.observe(), size.observe()
+    for name in ("orientation_error", "contact_axis", "coverage", "shape_world",
+                 "contact_curvature", "critic_state"):
+        np.testing.assert_array_equal(os_[:, Ls.slices[name]], of[:, Lf.slices[name]])
+    np.testing.assert_array_equal(os_[:, Ls.slices["shape"]], of[:, Lf.slices["shape"]][:, :1])
+    # Not the degree-0 fit: a sensing fit at degree 4 is the regularized least squares of
+    # all 25, whose constant term differs from the 1-coefficient fit's mean radius.
+    if not privileged:
+        zero = _rolled(False, shape_degree=0)
+        assert not np.array_equal(zero.sensing.coefficients[:, 0],
+                                  size.sensing.coefficients[:, 0])
+
+
+def test_observed_degree_above_the_fit_is_an_error_naming_it():
+    from rollrl.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"shape_observed_degree.*at most shape_degree"):
+        PlateRollEnv(shape_degree=2, shape_observed_degree=3)
+    with pytest.raises(InvalidInputError, match="shape_observed_degree"):
+        PlateRollEnv(shape_observed_degree=-1)
+
+
 # -- the object families ---------------------------------------------------------------------------
 def test_wide_families_ranges_and_disjoint_splits():
     train, test = object_set("wide", "train"), object_set("wide", "test")

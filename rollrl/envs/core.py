@@ -80,6 +80,8 @@ class RollingCore:
         residual: add the planner's action to the agent's (needs ``planner``).
         object_weights: each body's chance to start an episode ([n] ≥ 0, normalized here);
             None: all alike.
+        shape_observed_degree: observe the leading coefficients of the shape up to this
+            degree (≤ ``shape_degree``); None: all of them.
     """
 
     def __init__(
@@ -97,6 +99,7 @@ class RollingCore:
         world_shape: bool = False,
         critic_state: bool = False,
         object_weights: np.ndarray | None = None,
+        shape_observed_degree: int | None = None,
     ):
         if residual and planner is None:
             raise InvalidInputError("residual=True needs a planner (planner='continuation')")
@@ -125,6 +128,12 @@ class RollingCore:
         # Sensor periods per control step (one physics call each; 1 without sensing).
         self.readings_per_step = 1 if self.sensing is None else sensing.readings_per_step(task.dt)
         self.shape_degree = shape_degree
+        if shape_observed_degree is not None and (
+                shape_degree is None or not 0 <= shape_observed_degree <= shape_degree):
+            raise InvalidInputError(f"shape_observed_degree must be in [0, shape_degree = "
+                                    f"{shape_degree}], got {shape_observed_degree!r}")
+        self.shape_observed_degree = (shape_degree if shape_observed_degree is None
+                                      else shape_observed_degree)
         if (world_shape or critic_state) and shape_degree is None:
             raise InvalidInputError("world_shape and critic_state need a body to observe "
                                     "(PlateRoll-v0); this env has no shape")
@@ -198,7 +207,7 @@ class RollingCore:
         if self.task.position_goal:
             f.append(ObservationField("position_error", 2, -_CLIP, _CLIP))
         if self.shape_degree is not None:
-            p = (self.shape_degree + 1) ** 2
+            p = (self.shape_observed_degree + 1) ** 2
             f += [
                 ObservationField("contact_axis", 3, -_CLIP, _CLIP),
                 ObservationField("shape", p, -_CLIP, _CLIP),
@@ -480,12 +489,14 @@ class RollingCore:
             if self.sensing is None:
                 c_top, c_bot = self.physics.contacts()
                 obs[:, L.slices["contact_axis"]] = (c_top[sl] - c_bot[sl]) / ell
-                obs[:, L.slices["shape"]] = self._true_shape[self.physics.object_index[sl]]
+                p = (self.shape_observed_degree + 1) ** 2
+                obs[:, L.slices["shape"]] = self._true_shape[self.physics.object_index[sl], :p]
                 obs[:, L.slices["coverage"]] = 1.0
             else:
                 s = self.sensing
                 obs[:, L.slices["contact_axis"]] = (s.upper[sl] - s.lower[sl]) / ell
-                obs[:, L.slices["shape"]] = s.coefficients[sl] / (ell * np.sqrt(4 * np.pi))
+                p = (self.shape_observed_degree + 1) ** 2
+                obs[:, L.slices["shape"]] = s.coefficients[sl, :p] / (ell * np.sqrt(4 * np.pi))
                 obs[:, L.slices["coverage"]] = s.coverage.fraction[sl][:, None]
                 if "pose_residual" in L:
                     sigma_theta = np.sqrt(np.trace(s.P[sl, :3, :3], axis1=1, axis2=2) / 3.0)

@@ -63,7 +63,7 @@ class PlateRollEnv(RollingEnv):
     ## Observation space
 
     `Box(low, high, (12 + p [+ 2c] [+ 2] [+ 2] [+ 20] [+ 2] [+ 33],), float32)` with
-    p = (shape_degree + 1)².
+    p = (n + 1)², n = ``shape_observed_degree`` (default: ``shape_degree``).
     R̂ is the estimated rotation since the episode start (integrated from the located contacts and
     the plate motion; with ``privileged`` the true R R₀ᵀ), ΔR_g = R_g R₀ᵀ the goal rotation the
     episode asks for (a task input: no absolute body frame exists for an unknown object), and
@@ -167,7 +167,8 @@ class PlateRollEnv(RollingEnv):
     | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |
     | `length_scale` | 0.03 | ℓ, m |
-    | `shape_degree` | 4 | degree N of the observed shape (0: its size only) |
+    | `shape_degree` | 4 | degree N of the reconstruction and the observed shape (0: size only) |
+    | `shape_observed_degree` | None | observe only its leading (n + 1)² coefficients (None: N) |
     | `shape_lambda` | 1e-7 | λ of the streaming fit |
     | `shape_every` | 10 | steps between refits |
     | `sensor_noise` | "nano17" | F/T noise: "nano17", "noise-free" (or None), SensorNoise, dict ⁵ |
@@ -244,6 +245,7 @@ class PlateRollEnv(RollingEnv):
             shape_degree=c.sensing.shape_degree, sensor_noise=noise_model(c.sensor_noise),
             planner=c.planner, residual=c.residual, world_shape=o.world_shape,
             critic_state=o.critic_state, object_weights=weights,
+            shape_observed_degree=o.shape_observed_degree,
         )
 
 
@@ -333,10 +335,17 @@ class ObservationConfig:
     """Add the shape in the world frame (``shape_world``, ``contact_curvature``)."""
     critic_state: bool = False
     """Append the true state for an asymmetric critic (``critic_state``)."""
+    shape_observed_degree: int | None = None
+    """Degree of the observed ``shape`` coefficients: the leading ones of the reconstruction
+    (None: all, the reconstruction's ``shape_degree``; 0: the size only).  Lets the fit (and
+    ``shape_world``) use degree N while the policy sees fewer coefficients."""
 
     def __post_init__(self):
         for name in ("privileged", "world_shape", "critic_state"):
             object.__setattr__(self, name, bool(getattr(self, name)))
+        if self.shape_observed_degree is not None:
+            object.__setattr__(self, "shape_observed_degree",
+                               integer("shape_observed_degree", self.shape_observed_degree, 0))
 
 
 _SENSING_ARGUMENTS = ("shape_degree", "shape_lambda", "shape_every", "sensor_rate",
@@ -384,6 +393,10 @@ class PlateRollConfig(EnvConfig):
 
     def __post_init__(self):
         noise_model(self.sensor_noise)  # a bad noise fails here, naming it
+        d = self.observation.shape_observed_degree
+        if d is not None and d > self.sensing.shape_degree:
+            raise InvalidInputError(f"shape_observed_degree must be at most shape_degree "
+                                    f"({self.sensing.shape_degree}), got {d}")
         object.__setattr__(self, "planner", PlannerConfig.from_value(self.planner))
         object.__setattr__(self, "residual", bool(self.residual))
         if self.physics.backend == "mujoco":  # checked here, not when a model is first built
