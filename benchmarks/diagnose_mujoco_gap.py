@@ -23,7 +23,11 @@ three ways:
 
 Options to test a cause (diagnosis only; the suites and the env's defaults are untouched):
 ``--friction MU`` sets the sliding friction of the MuJoCo model, ``--carriage-mass KG`` the
-upper plate's carriage mass; ``--episodes 0`` runs the analytic closed loop only.  Figures in
+upper plate's carriage mass; ``--episodes 0`` runs the analytic closed loop only.
+``--trace I`` runs task I in MuJoCo and prints, for the last ``--trace-ms`` milliseconds before
+the episode ended, every physics step: both contacts' normal force and penetration, the upper
+contact's slip speed against the plate's speed, the friction ratio and the plate's vertical
+velocity (how a contact is lost).  Figures in
 docs/results.md, *In MuJoCo physics*.
 
     .venv/bin/python benchmarks/diagnose_mujoco_gap.py \\
@@ -195,6 +199,52 @@ def _mujoco_figures(run: Path, mj: list[dict], mu: float, t0: float) -> None:
     print("  actions in MuJoCo: " + action_stats(mj))
 
 
+def trace_episode(env, suite, agent, i: int, last_ms: float) -> None:
+    """Task i in MuJoCo with a per-physics-step record; prints the end of it (module doc)."""
+    from rollrl.envs.mujoco_gripper import MuJoCoGripper
+
+    rows: list[tuple] = []
+    original = MuJoCoGripper._after_physics_step
+
+    def recorded(sim, acc, h):  # the contacts of the step just taken, then the model's own work
+        original(sim, acc, h)
+        if not sim._is_reset:  # settling in reset: not part of the episode
+            return
+        c = sim.contacts()
+        up, lo = c.upper, c.lower
+        both = up.count > 0 and lo.count > 0
+        sv = sim.slip_velocity() if both else None
+        dd = up.point - lo.point
+        ratio = float(np.linalg.norm(dd[:2]) / dd[2]) if both else np.nan
+        plate_v = np.linalg.norm(sim.data.qvel[0:2])
+        rows.append((float(sim.data.time), up.normal_force, 1e6 * up.penetration,
+                     lo.normal_force, 1e6 * lo.penetration, ratio,
+                     float(np.linalg.norm(sv.upper)) if both else np.nan, plate_v,
+                     float(sim.data.qvel[2])))
+
+    MuJoCoGripper._after_physics_step = recorded  # diagnosis only: restored below
+    try:
+        e = mujoco_episode(env, suite, agent, i)
+    finally:
+        MuJoCoGripper._after_physics_step = original
+    print(f"task {i}: {e['end']}, {len(e['actions'])} steps, friction ratio at the start "
+          f"{e['ratio'][0]:.2f}")
+    t_end = rows[-1][0]
+    print("   t (ms before end)  upper F (N) pen (µm)  lower F (N) pen (µm)  ratio  "
+          "upper slip (m/s)  plate |v_xy| (m/s)  plate v_z (m/s)")
+    for r in rows:
+        if t_end - r[0] <= last_ms * 1e-3:
+            print(f"   {1e3 * (r[0] - t_end):8.1f}  {r[1]:10.2f} {r[2]:8.0f}  {r[3]:10.2f} "
+                  f"{r[4]:8.0f}  {r[5]:5.2f}  {r[6]:16.4f}  {r[7]:17.4f}  {r[8]:+15.4f}")
+    slip = np.array([r[6] for r in rows])
+    speed = np.array([r[7] for r in rows])
+    moving = speed > 1e-3
+    if moving.any():
+        frac = slip[moving] / speed[moving]
+        print(f"   upper slip / plate speed while the plate moves: median "
+              f"{np.nanmedian(frac):.3f}, max {np.nanmax(frac):.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", type=Path, nargs="+", help="agent run folders")
@@ -204,6 +254,9 @@ def main() -> None:
     ap.add_argument("--carriage-mass", type=float, default=None, help="carriage mass, kg (test)")
     ap.add_argument("--analytic-episodes", type=int, default=None,
                     help="tasks for the analytic runs (default --episodes; 0: none)")
+    ap.add_argument("--trace", type=int, default=None, metavar="I",
+                    help="print the physics steps before task I's end (first run only)")
+    ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
     args = ap.parse_args()
     mj_config = MuJoCoGripperConfig()
     if args.friction is not None:
@@ -214,6 +267,11 @@ def main() -> None:
     mu = mj_config.friction[0]
     print(f"MuJoCo μ = {mu:g}, carriage mass {mj_config.carriage_mass:g} kg; first "
           f"{args.episodes} tasks of plateroll-mujoco-test / plateroll-test")
+    if args.trace is not None:
+        run = args.runs[0]
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config)
+        trace_episode(env_m, suite_m, load_agent(run), args.trace, args.trace_ms)
+        return
     for run in args.runs:
         t0 = time.perf_counter()
         agent = load_agent(run)
