@@ -45,6 +45,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import yaml
 
 import rollrl  # noqa: F401  (registers the envs)
 from rollrl.dynamics.plates_forces import contact_axis_ratio
@@ -62,11 +63,16 @@ def angle(R: np.ndarray) -> float:
     return float(2.0 * np.arctan2(np.linalg.norm(q[1:]), abs(q[0])))
 
 
-def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None):
+def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None,
+             grasp_force: float | None = None):
     """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task)."""
     suite = get_suite(suite_name)
     own = load_config(run / "config.yaml", check_env=False).env.config
-    env = gym.make(suite.env_id, config=contender_config(suite, "agent", own))
+    config = contender_config(suite, "agent", own)
+    if grasp_force is not None:  # a test of the cause; the suites keep theirs
+        config = dataclasses.replace(config, physics=dataclasses.replace(
+            config.physics, grasp_force=grasp_force))
+    env = gym.make(suite.env_id, config=config)
     if mujoco_config is not None:  # before the first reset builds a model
         env.unwrapped.core.physics.config = mujoco_config
     return env, suite
@@ -236,6 +242,11 @@ def trace_episode(env, suite, agent, i: int, last_ms: float) -> None:
         if t_end - r[0] <= last_ms * 1e-3:
             print(f"   {1e3 * (r[0] - t_end):8.1f}  {r[1]:10.2f} {r[2]:8.0f}  {r[3]:10.2f} "
                   f"{r[4]:8.0f}  {r[5]:5.2f}  {r[6]:16.4f}  {r[7]:17.4f}  {r[8]:+15.4f}")
+    ratio = np.array([r[5] for r in rows])
+    held = np.isfinite(ratio)
+    if held.any():
+        print(f"   friction ratio with both contacts: largest {ratio[held].max():.3f}, last "
+              f"{ratio[held][-1]:.3f}")
     slip = np.array([r[6] for r in rows])
     speed = np.array([r[7] for r in rows])
     moving = speed > 1e-3
@@ -254,6 +265,10 @@ def main() -> None:
     ap.add_argument("--carriage-mass", type=float, default=None, help="carriage mass, kg (test)")
     ap.add_argument("--analytic-episodes", type=int, default=None,
                     help="tasks for the analytic runs (default --episodes; 0: none)")
+    ap.add_argument("--grasp-force", type=float, default=None, help="grasp force, N (test)")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a MuJoCoGripperConfig field for the test, e.g. impratio=1 or "
+                         "object_gravity=false (YAML value; repeatable)")
     ap.add_argument("--trace", type=int, default=None, metavar="I",
                     help="print the physics steps before task I's end (first run only)")
     ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
@@ -264,18 +279,28 @@ def main() -> None:
                                                              *mj_config.friction[1:]))
     if args.carriage_mass is not None:
         mj_config = dataclasses.replace(mj_config, carriage_mass=args.carriage_mass)
+    names = {f.name for f in dataclasses.fields(MuJoCoGripperConfig)}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or key not in names:
+            ap.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(names)}")
+        parsed = yaml.safe_load(value)
+        mj_config = dataclasses.replace(mj_config, **{key: tuple(parsed) if isinstance(
+            parsed, list) else parsed})
+    if args.set:
+        print("MuJoCo settings changed: " + ", ".join(args.set))
     mu = mj_config.friction[0]
     print(f"MuJoCo μ = {mu:g}, carriage mass {mj_config.carriage_mass:g} kg; first "
           f"{args.episodes} tasks of plateroll-mujoco-test / plateroll-test")
     if args.trace is not None:
         run = args.runs[0]
-        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force)
         trace_episode(env_m, suite_m, load_agent(run), args.trace, args.trace_ms)
         return
     for run in args.runs:
         t0 = time.perf_counter()
         agent = load_agent(run)
-        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force)
         mj = []
         for i in range(args.episodes):
             e = mujoco_episode(env_m, suite_m, agent, i)
