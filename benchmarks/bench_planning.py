@@ -1,6 +1,7 @@
 """Planner benchmark: continuation vs shooting vs flatness on seeded random goal sets.
 
-Run:  .venv/bin/python benchmarks/bench_planning.py [--goals 200] [--sets ...] [--json FILE]
+Run:  .venv/bin/python benchmarks/bench_planning.py [--goals 200] [--sets ...]
+      [--planners continuation ...] [--json FILE]
 
 Sets (each start and goal drawn from a fixed seed, the same for every planner):
 
@@ -14,6 +15,10 @@ Sets (each start and goal drawn from a fixed seed, the same for every planner):
 
 All planners use a Fourier basis with 3 harmonics, T = 1 s, executed on 40 steps; success is
 |r| < 1e-6 at the endpoint of a fresh rollout.  One thread (BLAS pinned before numpy loads).
+"CPU ms" is the process's CPU time per plan (one thread, so it is the plan's compute whatever
+else loads the machine; the wall time is the planner's own ``wall_time``); "vs plate–ball" is a
+planner's median CPU time on a set over its median on the first set of the run
+(``plateball-3d`` by default), measured in the same process.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
@@ -45,12 +51,15 @@ R = 0.03
 N_STEPS = 40
 
 
-def planners_for(system, flat: bool):
+PLANNERS = ("continuation", "shooting", "flatness")
+
+
+def planners_for(system, flat: bool, names=PLANNERS):
     emap = EndpointMap(system, FourierBasis(2, 3, 1.0), n_steps=N_STEPS)
     out = [ContinuationPlanner(emap), ShootingPlanner(emap)]
     if flat:
         out.append(FlatnessPlanner(emap))
-    return out
+    return [p for p in out if p.name in names]
 
 
 def tasks(name: str, n: int, seed: int):
@@ -107,15 +116,17 @@ def reconstructed_surface():
     return _RECON["s"]
 
 
-def run_set(name: str, n: int, seed: int) -> dict[str, dict[str, float]]:
+def run_set(name: str, n: int, seed: int, names=PLANNERS) -> dict[str, dict[str, float]]:
     rows: dict[str, list] = {}
     cache = {}
     for sys, x0, goal, extra in tqdm(list(tasks(name, n, seed)), desc=name, leave=False):
         key = id(sys)
         if key not in cache:
-            cache = {key: planners_for(sys, flat=isinstance(sys, PlateBall))}
+            cache = {key: planners_for(sys, isinstance(sys, PlateBall), names)}
         for planner in cache[key]:
+            cpu = time.process_time()
             plan = planner.plan(x0, goal)
+            cpu = time.process_time() - cpu
             rec = rows.setdefault(planner.name, [])
             ratio = plan.plate_travel / extra["bound"] if "bound" in extra else np.nan
             rec.append(
@@ -126,6 +137,7 @@ def run_set(name: str, n: int, seed: int) -> dict[str, dict[str, float]]:
                     plan.diagnostics["wall_time"] * 1e3,
                     plan.plate_travel,
                     ratio,
+                    cpu * 1e3,
                 )
             )
     out = {}
@@ -138,6 +150,7 @@ def run_set(name: str, n: int, seed: int) -> dict[str, dict[str, float]]:
             "jacobians_median": float(np.median(a[:, 2])),
             "time_ms_median": float(np.median(a[:, 3])),
             "time_ms_p95": float(np.percentile(a[:, 3], 95)),
+            "cpu_ms_median": float(np.median(a[:, 6])),
             "travel_m_median": float(np.median(a[:, 4])),
             "travel_over_2Lstar_median": float(np.nanmedian(a[:, 5]))
             if name == "vertical"
@@ -156,18 +169,21 @@ def main() -> None:
         nargs="+",
         default=["plateball-3d", "plateball-5d", "vertical", "ellipsoid", "reconstructed"],
     )
+    parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args()
     results = {}
     print(
         "| set | planner | success | error median (rad) | error p95 | Jacobians | "
-        "time median (ms) | time p95 | travel median (m) | travel/2L* median, max |"
+        "time median (ms) | time p95 | CPU ms median | vs plate–ball | travel median (m) | "
+        "travel/2L* median, max |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    first: dict[str, float] = {}
     for name in args.sets:
         try:
-            results[name] = run_set(name, args.goals, args.seed)
+            results[name] = run_set(name, args.goals, args.seed, args.planners)
         except ImportError as exc:
             print(f"| {name} | skipped: {exc} |")
             continue
@@ -177,10 +193,13 @@ def main() -> None:
                 if r["travel_over_2Lstar_median"] is not None
                 else "–"
             )
+            base = first.setdefault(pname, r["cpu_ms_median"])
+            r["cpu_vs_first_set"] = r["cpu_ms_median"] / base
             print(
                 f"| {name} | {pname} | {r['success_rate']:.3f} | {r['error_median']:.1e} | "
                 f"{r['error_p95']:.1e} | {r['jacobians_median']:.0f} | {r['time_ms_median']:.1f} | "
-                f"{r['time_ms_p95']:.1f} | {r['travel_m_median']:.3f} | {ratio} |",
+                f"{r['time_ms_p95']:.1f} | {r['cpu_ms_median']:.1f} | "
+                f"{r['cpu_vs_first_set']:.1f}× | {r['travel_m_median']:.3f} | {ratio} |",
                 flush=True,
             )
     if args.json:

@@ -26,6 +26,8 @@ from rollrl.geometry.support import ShapeBatch, _fast_support, _RowHarmonics
 from rollrl.geometry.surface import contact_geometry_from_jet
 
 EPS = np.finfo(float).eps
+PLAN_ATOL = 1e-8
+"""Controls (m/s) of two plans whose rollouts differ by round-off (tests/test_planning.py)."""
 
 
 def _rows(seed: int, k: int):
@@ -356,3 +358,88 @@ def test_plates_cf4_redoes_only_the_rows_that_need_the_generic_solve(monkeypatch
         np.testing.assert_allclose(system.surface._slot_uv[i], alone.surface._slot_uv[0],
                                    rtol=0, atol=1e-10)
     assert np.abs(fine[1:] - x[1:]).max() > 1e-4  # the other rows rolled
+
+
+# -- the planner's rollouts on one body: Plates(surface) through a private ShapeBatch -----------
+def _one_body(kind: str):
+    from rollrl.geometry import Ellipsoid, StarSurface
+
+    if kind == "ellipsoid":
+        return Ellipsoid((0.035, 0.03, 0.022))
+    star = StarSurface.random(6, seed=2, amplitude=0.15)
+    assert star.is_convex
+    return star
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", "star"])
+def test_one_body_support_batch_matches_the_surface(kind):
+    """ShapeBatch.of_surface answers as the surface's own support map, to round-off.
+
+    Both solves converge by Newton to 1e-12 rad; the point then moves by at most the radius of
+    curvature (≤ 0.1 m here) times that angle, 1e-13 m (closed form: a few ε times the radius).
+    """
+    surface = _one_body(kind)
+    rng = np.random.default_rng(4)
+    n = rng.normal(size=(64, 3))
+    batch = ShapeBatch.of_surface(surface, 64)
+    for _ in range(3):  # cold, then warm-started from the last answer
+        np.testing.assert_allclose(batch.support_point(n), surface.support_point(n), rtol=0,
+                                   atol=1e-13)
+        n = n + 0.05 * rng.normal(size=n.shape)
+    assert not batch.take_failures().any()
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", pytest.param("star", marks=pytest.mark.slow)])
+def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, kind):
+    """The endpoint map of Plates(Ellipsoid) / Plates(StarSurface) in the compiled plates step
+    against the numpy model: the endpoints, their Jacobian, and a plan on each.
+
+    The support points agree to 1e-13 m (above), so the states after 10 CF4 doubling trials
+    agree to ~1e-12 and the central differences (step 1e-6) to 1e-12/1e-6 = 1e-6; the plans to
+    the round-off of their Jacobians carried along the path (``PLAN_ATOL``, derived in
+    tests/test_planning.py).  The star's numpy plan (cold generic solves) takes minutes on a
+    loaded machine, hence ``slow``; its rollouts and Jacobian are checked by the default run
+    (:func:`test_planner_jacobian_on_a_star_body_matches_numpy`).
+    """
+    from rollrl.kinematics import plates
+    from rollrl.planning import ContinuationPlanner
+
+    maps, x0, lam, goal = _one_body_maps(kind)
+    calls = plates.KERNEL_COUNTS["calls"]
+    fast = [maps[0].endpoint(x0, lam), ContinuationPlanner(maps[0]).plan(x0, goal)]
+    assert plates.KERNEL_COUNTS["calls"] > calls  # the kernel served the rollouts
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    ref = [maps[1].endpoint(x0, lam), ContinuationPlanner(maps[1]).plan(x0, goal)]
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+    assert fast[1].success and ref[1].success
+    np.testing.assert_allclose(fast[1].controls, ref[1].controls, rtol=0, atol=PLAN_ATOL)
+
+
+def test_planner_jacobian_on_a_star_body_matches_numpy(monkeypatch):
+    """Residual and central-difference Jacobian of a star body, compiled against numpy.
+
+    States to 1e-12 (above), so J to 1e-12 / (2·1e-6) ≈ 1e-6 at the most.
+    """
+    maps, x0, lam, goal = _one_body_maps("star")
+    fast = maps[0].residual_and_jacobian(x0, lam[0], goal)
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    ref = maps[1].residual_and_jacobian(x0, lam[0], goal)
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast[1], ref[1], rtol=0, atol=1e-6)
+    assert np.abs(ref[1]).max() > 1.0  # the Jacobian is not trivially small
+
+
+def _one_body_maps(kind: str):
+    """Three endpoint maps of Plates(body) (10 steps, 1 harmonic), a state, 12 λ and a goal."""
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+    from rollrl.kinematics.plates import Plates
+    from rollrl.planning import EndpointMap, FourierBasis, OrientationGoal
+
+    surface = _one_body(kind)
+    rng = np.random.default_rng(5)
+    maps = [EndpointMap(Plates(surface), FourierBasis(2, 1, 0.5), n_steps=10) for _ in range(3)]
+    x0 = maps[0].system.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    lam = rng.normal(size=(13, 6)) * 0.05
+    # A reachable goal: where another control takes the body.
+    goal = OrientationGoal(maps[2].system.rotation(maps[2].endpoint(x0, lam[:1]))[0])
+    return maps, x0, lam[1:], goal

@@ -744,3 +744,30 @@ def test_planar_rotations_and_the_angle_wrap():
     np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
     np.testing.assert_array_equal(wrap_angle([np.pi, -np.pi, 0.0]), [np.pi, np.pi, 0.0])
     np.testing.assert_allclose(wrap_angle(1.5 * np.pi), -0.5 * np.pi, rtol=1e-15)
+
+
+def test_generic_support_solve_shrinks_its_batch_and_keeps_the_last_jets_point():
+    # Directions whose warm start is already their solution leave the batch at once; the rest
+    # iterate alone.  The result per direction is the one of solving it alone (rows are
+    # independent), and support_point's c(α) (taken from the last jet) is point(α).
+    star = StarSurface.random(6, seed=3)
+    n = random_directions(40, 11)
+    uv_exact = star.support_parameters(n)
+    uv0 = star.initial_parameters(n)
+    uv0[:30] = uv_exact[:30]
+    rows = []
+    jet = star.jet
+
+    def counting_jet(uv):
+        rows.append(uv.reshape(-1, 2).shape[0])
+        return jet(uv)
+
+    star.jet = counting_jet
+    uv = star.support_parameters(n, uv0)
+    assert rows[0] == 40 and max(rows[1:]) <= 10  # after the first jets only 10 iterate
+    alone = np.stack([star.support_parameters(n[i], uv0[i]) for i in range(30, 40)])
+    np.testing.assert_allclose(uv[30:], alone, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(uv[:30], uv_exact[:30])
+    del star.jet
+    # The same c(α) up to the rounding of a 49-term sum evaluated in another batch (≈ 49 ε ρ).
+    np.testing.assert_allclose(star.support_point(n, uv0), star.point(uv), rtol=0, atol=1e-15)

@@ -21,6 +21,11 @@ from rollrl.planning import (
 )
 
 R = 0.03
+PLAN_ATOL = 1e-8
+"""Controls (m/s) of two plans whose rollouts differ by round-off δ ≈ 1e-14: the central
+differences (step h = 1e-6) then differ by δ/h ≈ 1e-8 relative, and each of the ~20 path and
+Newton steps moves λ along the solution set by that fraction of |u| ≤ 0.3 m/s: ≲ 1e-8 (seen:
+≤ 3e-11)."""
 
 
 @pytest.fixture
@@ -249,3 +254,49 @@ def test_flatness_planner_meets_its_boundary_conditions(rng):
     assert np.all((ratio > 60) & (ratio < 160)), ratio  # second order in dt
     with pytest.raises(InvalidInputError, match="PlateBall"):
         FlatnessPlanner(EndpointMap(Plates(Ellipsoid((0.03, 0.02, 0.02))), FourierBasis(2, 1, 1.0)))
+
+
+def test_retract_sequence_equals_the_retractions_in_turn(rng):
+    # T group actions batched over time against T calls of retract.  Each of the ⌈log₂ T⌉
+    # levels of products (and each of the T sequential ones) rounds every entry by ≈ 3ε, so the
+    # two agree to a few T·ε: 1e-13 at T = 40 (entries of R are ≤ 1, |z| ≤ 0.1 m).
+    sys = PlateBall(R)
+    x = sys.initial_state(matrix_to_quat(random_rotations(7, rng)))
+    xi = rng.normal(size=(40, 7, 11)) * 0.3
+    xi[:5, :3] = 0.0  # zero rotations hit the Taylor branch of exp_so3
+    seq = x
+    for t in range(xi.shape[0]):
+        seq = sys.retract(seq, xi[t])
+    out = sys.retract_sequence(x, xi)
+    np.testing.assert_allclose(out[:, :9], seq[:, :9], rtol=0, atol=40 * 3 * np.finfo(float).eps)
+    np.testing.assert_allclose(out[:, 9:], seq[:, 9:], rtol=0, atol=40 * 8 * np.finfo(float).eps)
+    for T in (1, 2, 3, 5):  # odd and even counts: every exponential used once, in order
+        seq = x
+        for t in range(T):
+            seq = sys.retract(seq, xi[t])
+        np.testing.assert_allclose(sys.retract_sequence(x, xi[:T]), seq, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(sys.retract_sequence(x, xi[:0]), x)
+
+
+def test_invariant_endpoint_is_the_stepwise_rollout(rng):
+    # The plate–ball endpoint map, batched over time, against the interval-by-interval loop
+    # (the trajectory), and a plan on it equal to one on the loop to round-off.
+    emap = ball_map()
+    x0 = emap.system.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    lam = rng.normal(size=(29, emap.basis.n_coefficients)) * 0.05
+    end = emap.endpoint(x0, lam)
+    np.testing.assert_allclose(end, emap.trajectory(x0, lam)[-1], rtol=0, atol=1e-13)
+    # The same planner with the retractions taken in turn (the reference).
+    loop = ball_map()
+
+    def in_turn(x, xi):
+        for t in range(xi.shape[0]):
+            x = loop.system.retract(x, xi[t])
+        return x
+
+    loop.system.retract_sequence = in_turn
+    goal = OrientationGoal(random_rotations(1, rng)[0])
+    fast, ref = ContinuationPlanner(emap).plan(x0, goal), ContinuationPlanner(loop).plan(x0, goal)
+    assert fast.success and ref.success
+    assert fast.diagnostics["jacobian_evals"] == ref.diagnostics["jacobian_evals"]
+    np.testing.assert_allclose(fast.controls, ref.controls, rtol=0, atol=PLAN_ATOL)

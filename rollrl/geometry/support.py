@@ -23,6 +23,7 @@ iteration on the Gauss map (:func:`_fast_support`), falling back to the generic
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -35,6 +36,7 @@ from rollrl.errors import (
     SingularConfigurationError,
 )
 from rollrl.geometry import compiled
+from rollrl.geometry.analytic import Ellipsoid, Sphere
 from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.harmonics import (
     n_coefficients,
@@ -43,10 +45,12 @@ from rollrl.geometry.harmonics import (
     sphere_quadrature,
 )
 from rollrl.geometry.so3 import cross
+from rollrl.geometry.star import StarSurface
 from rollrl.geometry.surface import (
     ContactGeometry,
     Surface,
     SurfaceJet,
+    _take,
     contact_geometry_from_jet,
 )
 
@@ -107,11 +111,6 @@ class _RowHarmonics(Surface):
 def _angle(normal: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Angle between unit vectors [k, 3] (rad), accurate at 0 and π."""
     return np.arctan2(np.linalg.norm(cross(normal, n), axis=-1), np.sum(normal * n, axis=-1))
-
-
-def _take(g: ContactGeometry, keep: np.ndarray) -> ContactGeometry:
-    return ContactGeometry(g.point[keep], g.frame[keep], g.metric[keep], g.curvature[keep],
-                           g.torsion[keep])
 
 
 _POLE_MARGIN = compiled._POLE_MARGIN
@@ -233,9 +232,15 @@ _GRID = sphere_quadrature(12)
 _GRID_UV = np.stack([_GRID.u, _GRID.v], axis=-1)  # [G, 2] cold-start candidates
 _FAST_MAX_ITER = 10
 """Newton iterations of the fast solve before a row goes to the generic one."""
-_SOLVE_TOL = 1e-7
-"""Angle tolerance (rad) of the support solve: the contact point is then exact to ~1e-7 times
-the radius of curvature (a few nm for these bodies), far inside the integrator's error."""
+
+
+@dataclass(frozen=True)
+class _Body:
+    """A :class:`SupportBody` made of one surface (:meth:`ShapeBatch.of_surface`)."""
+
+    semi_axes: tuple[float, float, float] | None
+    coefficients: np.ndarray
+    centrally_symmetric: bool
 
 
 class ShapeBatch(Surface):
@@ -264,14 +269,21 @@ class ShapeBatch(Surface):
         objects: the bodies the rows may hold (:class:`SupportBody`, e.g. the
             :class:`~rollrl.envs.objects.RollingObject` of an object set).
         assignment: which object each row holds, int [B].
+        tol: angle tolerance (rad) of the harmonic support solve (default 1e-7: the contact
+            point exact to ~1e-7 times the radius of curvature, far inside an env step's
+            error); :meth:`of_surface` takes 1e-12, the generic solve's, for the planner's
+            finite differences.
     """
 
     azimuth_elevation_chart = True
     is_convex = True
 
-    def __init__(self, objects: Sequence[SupportBody], assignment):
+    def __init__(self, objects: Sequence[SupportBody], assignment, tol: float = 1e-7):
         if len(objects) == 0:
             raise InvalidInputError("ShapeBatch: needs at least one object")
+        if not 0 < tol < 1e-2:
+            raise InvalidInputError(f"ShapeBatch: tol must be in (0, 1e-2) rad, got {tol!r}")
+        self._tol = float(tol)
         self.objects = tuple(objects)
         self._axes = np.array([o.semi_axes or (1.0, 1.0, 1.0) for o in self.objects])
         self._closed = np.array([o.semi_axes is not None for o in self.objects])
@@ -316,6 +328,27 @@ class ShapeBatch(Surface):
         self._slot_pred = np.zeros((self.size, 2), dtype=bool)  # predictor data present
         self._failed = np.zeros(self.size, dtype=bool)
         self.assign(np.arange(self.size), a)
+
+    @classmethod
+    def of_surface(cls, surface: Surface, size: int, tol: float = 1e-12) -> ShapeBatch | None:
+        """``size`` rows of one body, or None where ``surface`` has no ShapeBatch form.
+
+        The forms: a :class:`~rollrl.geometry.analytic.Sphere` or
+        :class:`~rollrl.geometry.analytic.Ellipsoid` about the origin (closed form), a
+        :class:`~rollrl.geometry.star.StarSurface` (the warm-started harmonic solve, to
+        ``tol``: the default is the tolerance of :meth:`Surface.support_parameters`, so the
+        support points agree with the surface's own to round-off).
+        """
+        if isinstance(surface, Sphere | Ellipsoid):
+            if np.any(surface.center != 0.0):
+                return None
+            axes = surface.semi_axes if isinstance(surface, Ellipsoid) else [surface.radius] * 3
+            body = _Body(tuple(float(a) for a in axes), np.zeros(1), True)
+        elif isinstance(surface, StarSurface) and type(surface).jet is StarSurface.jet:
+            body = _Body(None, surface.coefficients, surface.centrally_symmetric)
+        else:
+            return None
+        return cls([body], np.zeros(int(size), dtype=np.int64), tol=tol)
 
     # -- rows -----------------------------------------------------------------------------------
     def assign(self, rows, object_index) -> None:
@@ -376,7 +409,7 @@ class ShapeBatch(Surface):
         (:mod:`rollrl.kinematics.plates`) take them.
         """
         return (self.assignment, self._closed, self._axes, self._sym, self._kernel_F,
-                self._kernel_deg, self._grid_pts, _GRID_UV, *self._slots(), _SOLVE_TOL,
+                self._kernel_deg, self._grid_pts, _GRID_UV, *self._slots(), self._tol,
                 _FAST_MAX_ITER, *compiled.tables(self._kernel_degree))
 
     def _slots(self) -> tuple[np.ndarray, ...]:
@@ -524,7 +557,7 @@ class ShapeBatch(Surface):
 
         Returns (α, has_predictor, points, x-y frame, (K M)⁻¹) as :func:`_fast_support`.
         """
-        uv, ok, pts, xy, inv = _fast_support(surf, n, uv0, _SOLVE_TOL, _FAST_MAX_ITER)
+        uv, ok, pts, xy, inv = _fast_support(surf, n, uv0, self._tol, _FAST_MAX_ITER)
         if not ok.all():
             bad = np.flatnonzero(~ok)
             sub = _RowHarmonics(surf.F[bad], surf.degree)
@@ -535,7 +568,7 @@ class ShapeBatch(Surface):
     def _generic(self, surf: _RowHarmonics, rows, n, uv0) -> np.ndarray:
         """:meth:`Surface.support_parameters` on rows; bisects the rows on a failure."""
         try:
-            return surf.support_parameters(n, uv0, tol=_SOLVE_TOL, max_iter=40)
+            return surf.support_parameters(n, uv0, tol=self._tol, max_iter=40)
         except (ConvergenceError, NonConvexSurfaceError, SingularConfigurationError):
             if rows.shape[0] > 1:
                 h = rows.shape[0] // 2
@@ -548,7 +581,7 @@ class ShapeBatch(Surface):
         # A single row that failed: retry cold with more iterations, else fall back to the grid.
         cold = self._cold_start(rows, n)
         try:
-            return surf.support_parameters(n, cold, tol=_SOLVE_TOL, max_iter=100)
+            return surf.support_parameters(n, cold, tol=self._tol, max_iter=100)
         except (ConvergenceError, NonConvexSurfaceError, SingularConfigurationError):
             self._failed[rows] = True
             return cold

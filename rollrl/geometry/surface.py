@@ -123,18 +123,10 @@ def contact_geometry_from_jet(
     return ContactGeometry(point=jet.c, frame=frame, metric=M, curvature=K, torsion=T)
 
 
-def _select(keep: np.ndarray, old: ContactGeometry, new: ContactGeometry) -> ContactGeometry:
-    """Entry-wise ``old`` where ``keep`` ([...]) else ``new``."""
-    return ContactGeometry(
-        *(
-            np.where(keep.reshape(keep.shape + (1,) * (a.ndim - keep.ndim)), a, b)
-            for a, b in zip(
-                (old.point, old.frame, old.metric, old.curvature, old.torsion),
-                (new.point, new.frame, new.metric, new.curvature, new.torsion),
-                strict=True,
-            )
-        )
-    )
+def _take(g: ContactGeometry, keep: np.ndarray) -> ContactGeometry:
+    """The entries ``keep`` (an index or mask of the leading axis) of a batch [k, ...]."""
+    return ContactGeometry(g.point[keep], g.frame[keep], g.metric[keep], g.curvature[keep],
+                           g.torsion[keep])
 
 
 class Surface(ABC):
@@ -245,7 +237,9 @@ class Surface(ABC):
         A damped Newton iteration on the Gauss map, batched: the step δ = M⁻¹K⁻¹[x, y]ᵀn* makes
         the tangential part of n* vanish to first order (n(α + δ) ≈ n + [x, y] K M δ), and is
         halved while it does not reduce the angle between n(α) and n*.  Warm-started from
-        ``uv0`` (e.g. the previous step's contact) or :meth:`initial_parameters`.
+        ``uv0`` (e.g. the previous step's contact) or :meth:`initial_parameters`.  Each
+        iteration evaluates the jets of the directions not yet converged only (the batch
+        shrinks as rows converge; rows are independent, so the result is the same).
 
         On an azimuth–elevation chart (:attr:`azimuth_elevation_chart`) the step is taken on the
         sphere of directions: d ← (d + t [d_u, d_v] δ)/|·| and α is read back from d.  Near a
@@ -271,34 +265,40 @@ class Surface(ABC):
             NonConvexSurfaceError: the surface is not convex.
             ConvergenceError: some directions did not converge (the message says which).
         """
+        return self._support_solve(n, uv0, tol, max_iter)[0]
+
+    def _support_solve(self, n, uv0, tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+        """(α [..., 2], c(α) [..., 3]) of :meth:`support_parameters` (c from the last jet)."""
         self.require_convex()
         n = directions("n", n)
         n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        shape = n.shape[:-1]
         uv = self.initial_parameters(n) if uv0 is None else as_array("uv0", uv0, (2,)).copy()
-        uv = np.broadcast_to(uv, (*n.shape[:-1], 2)).copy()
+        uv = np.broadcast_to(uv, (*shape, 2)).reshape(-1, 2).copy()
+        n = n.reshape(-1, 3)
         on_sphere = self.azimuth_elevation_chart
 
-        def angle_err(g: ContactGeometry) -> np.ndarray:
-            """The angle between n(α) and n*, monotone over [0, π] (a sound merit function)."""
-            return angle_between(g.normal, n)
-
         g = contact_geometry_from_jet(self.jet(uv), name=self.name, strict=False)
-        err = angle_err(g)
+        err = angle_between(g.normal, n)  # monotone over [0, π]: a sound merit function
         if on_sphere:
             # At a pole K is the ratio of quantities vanishing like cos² v and carries an O(1)
             # rounding error; start unconverged points from just beside it instead.
-            v = uv[..., 1]
+            v = uv[:, 1]
             at_pole = (np.abs(np.cos(v)) < _POLE_OFFSET) & (err >= tol)
             if np.any(at_pole):
-                uv[..., 1] = np.where(at_pole, np.sign(np.sin(v)) * (np.pi / 2 - _POLE_OFFSET), v)
+                uv[:, 1] = np.where(at_pole, np.sign(np.sin(v)) * (np.pi / 2 - _POLE_OFFSET), v)
                 g = contact_geometry_from_jet(self.jet(uv), name=self.name, strict=False)
-                err = angle_err(g)
+                err = angle_between(g.normal, n)
+        point = g.point.copy()
+        act = np.flatnonzero(err >= tol)  # the directions still iterating
+        g = _take(g, act)
         for _ in range(max_iter):
-            if np.all(err < tol):
-                return uv
-            tang = np.einsum("...ji,...j->...i", g.frame[..., :, :2], n)
+            if act.size == 0:
+                break
+            na, uva, erra = n[act], uv[act], err[act]
+            tang = np.einsum("kji,kj->ki", g.frame[:, :, :2], na)
             KM = g.curvature @ g.metric
-            det = KM[..., 0, 0] * KM[..., 1, 1] - KM[..., 0, 1] * KM[..., 1, 0]
+            det = KM[:, 0, 0] * KM[:, 1, 1] - KM[:, 0, 1] * KM[:, 1, 0]
             if np.any(det <= 0):
                 raise NonConvexSurfaceError(
                     f"{self.name}: curvature form not positive definite during the support solve "
@@ -308,53 +308,54 @@ class Surface(ABC):
                 # Aim to turn n through the whole angle θ towards n* (|tang| = sin θ): the log
                 # map of the sphere of normals; the same step as before to first order in θ.
                 sin_err = np.linalg.norm(tang, axis=-1)
-                gain = np.where(sin_err > 0, err / np.maximum(sin_err, 1e-300), 1.0)
-                delta = np.einsum("...ij,...j->...i", _inv2(KM), tang * gain[..., None])
-                dj = direction_jet(uv)
-                move = dj.c_u * delta[..., :1] + dj.c_v * delta[..., 1:]  # tangent to S² at d
-                flip = (sin_err == 0) & (err > 1.0)  # exactly antipodal: no direction to turn
+                gain = np.where(sin_err > 0, erra / np.maximum(sin_err, 1e-300), 1.0)
+                delta = np.einsum("kij,kj->ki", _inv2(KM), tang * gain[:, None])
+                dj = direction_jet(uva)
+                move = dj.c_u * delta[:, :1] + dj.c_v * delta[:, 1:]  # tangent to S² at d
+                flip = (sin_err == 0) & (erra > 1.0)  # exactly antipodal: no direction to turn
 
                 def trial_at(step, d=dj.c, move=move, flip=flip):
                     return direction_parameters(
-                        np.where(flip[..., None], -d, d + step[..., None] * move)
+                        np.where(flip[:, None], -d, d + step[:, None] * move)
                     )
 
                 may_halve = ~flip
             else:
-                delta = np.einsum("...ij,...j->...i", _inv2(KM), tang)
+                delta = np.einsum("kij,kj->ki", _inv2(KM), tang)
                 # Back side: the tangential step points the wrong way; go half way round.
-                back = _dot(g.normal, n) < 0
-                delta = np.where(back[..., None], delta + np.array([np.pi, 0.0]), delta)
+                back = _dot(g.normal, na) < 0
+                delta = np.where(back[:, None], delta + np.array([np.pi, 0.0]), delta)
 
-                def trial_at(step, uv=uv, delta=delta):
-                    return uv + step[..., None] * delta
+                def trial_at(step, uv=uva, delta=delta):
+                    return uv + step[:, None] * delta
 
-                may_halve = np.ones(err.shape, dtype=bool)
-            step = np.ones(err.shape)
+                may_halve = np.ones(erra.shape, dtype=bool)
+            step = np.ones(erra.shape)
             for _ in range(30):
                 trial = trial_at(step)
                 g_t = contact_geometry_from_jet(self.jet(trial), name=self.name, strict=False)
-                err_t = angle_err(g_t)
-                worse = (err_t >= err) & (err >= tol) & may_halve
+                err_t = angle_between(g_t.normal, na)
+                worse = (err_t >= erra) & may_halve
                 if not np.any(worse):
                     break
                 step = np.where(worse, 0.5 * step, step)
-            done = err < tol
-            uv = np.where(done[..., None], uv, trial)
-            g = _select(done, g, g_t)
-            err = np.where(done, err, err_t)
-        if np.all(err < tol):
-            return uv
-        bad = int(np.argmax(err.reshape(-1)))
-        raise ConvergenceError(
-            f"{self.name}: support point did not converge for {int(np.sum(err >= tol))} "
-            f"directions (worst angle error {err.reshape(-1)[bad]:.3g} rad at "
-            f"n = {n.reshape(-1, 3)[bad]}) after {max_iter} iterations"
-        )
+            uv[act], err[act], point[act] = trial, err_t, g_t.point
+            keep = err_t >= tol
+            act, g = act[keep], _take(g_t, keep)
+        if act.size:
+            bad = int(np.argmax(err))
+            raise ConvergenceError(
+                f"{self.name}: support point did not converge for {act.size} "
+                f"directions (worst angle error {err[bad]:.3g} rad at "
+                f"n = {n[bad]}) after {max_iter} iterations"
+            )
+        return uv.reshape(*shape, 2), point.reshape(*shape, 3)
 
     def support_point(self, n: np.ndarray, uv0: np.ndarray | None = None) -> np.ndarray:
         """s(n) = argmax_{x∈S} ⟨x, n⟩ in the body frame, [..., 3] -> [..., 3]."""
-        return self.point(self.support_parameters(n, uv0))
+        if type(self).support_parameters is not Surface.support_parameters:
+            return self.point(self.support_parameters(n, uv0))  # a subclass's own solve
+        return self._support_solve(n, uv0, 1e-12, 50)[1]
 
     def support_function(self, n: np.ndarray, uv0: np.ndarray | None = None) -> np.ndarray:
         """h(n) = ⟨s(n), n⟩ for unit n, [..., 3] -> [...]."""

@@ -160,6 +160,37 @@ class DriftlessSystem(ABC):
             [R.reshape(*R.shape[:-2], 9), self.vector_part(x) + xi[..., 3:]], axis=-1
         )
 
+    def retract_sequence(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """ξ_{T−1}·(… ξ₁·(ξ₀·x)): T group actions in turn, batched over time.
+
+        The same result as T calls of :meth:`retract` (to round-off, the products and sums
+        being associated differently): the T exponentials are taken in one call and multiplied
+        pairwise (⌈log₂ T⌉ batched products), R ← exp([ω_{T−1}]×) ⋯ exp([ω₀]×) R, and the
+        Euclidean part is z + Σ_t w_t.  Integrates a piecewise-constant input exactly when
+        ``fields_are_invariant`` (ξ_t = dt Σᵢ gᵢ u_{t,i} does not depend on x).
+
+        Args:
+            x: states [B, state_dim].
+            xi: tangent vectors [T, B, tangent_dim], ξ₀ applied first.
+
+        Returns:
+            [B, state_dim].
+        """
+        xi = np.asarray(xi, dtype=np.float64)
+        if xi.shape[0] == 0:
+            return np.array(x, dtype=np.float64)
+        if not self.has_rotation:
+            return x + xi.sum(axis=0)
+        E = exp_so3(xi[..., :3])  # [T, B, 3, 3]
+        while E.shape[0] > 1:  # E[k] is the product of a run of consecutive exponentials
+            T = E.shape[0]
+            pairs = E[1 : T - T % 2 : 2] @ E[0 : T - T % 2 : 2]  # later @ earlier
+            E = np.concatenate([pairs, E[T - 1 :]]) if T % 2 else pairs
+        R = E[0] @ self.rotation(x)
+        return np.concatenate(
+            [R.reshape(*R.shape[:-2], 9), self.vector_part(x) + xi[..., 3:].sum(axis=0)], axis=-1
+        )
+
     def difference(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
         """Manifold difference x1 ⊖ x2 = (log(R1 R2ᵀ), z1 − z2), [B, tangent_dim].
 

@@ -36,6 +36,7 @@ from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry import compiled
 from rollrl.geometry.compiled import _njit, _njit_inline, support_row, support_scratch, work_arrays
 from rollrl.geometry.so3 import cross, quat_to_matrix
+from rollrl.geometry.support import ShapeBatch
 from rollrl.geometry.surface import Surface
 from rollrl.kinematics.base import CF4_ORDER, DriftlessSystem
 
@@ -77,6 +78,7 @@ class Plates(DriftlessSystem):
         self.config_dim = 5 if surface.centrally_symmetric else 7
         if self.moving_lower:
             self.config_dim += 2
+        self._kernel_batches: dict[int, ShapeBatch | None] = {}
 
     # -- geometry of a state --
     def contacts(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -176,64 +178,85 @@ class Plates(DriftlessSystem):
         return self.velocity(xs, us).reshape(B, m, self.tangent_dim)
 
     # -- the compiled CF4 step (a ShapeBatch surface) --
+    def _kernel_surface(self, batch: int) -> ShapeBatch | None:
+        """The ShapeBatch the compiled step of ``batch`` rows queries, or None.
+
+        The surface itself when it is one (the envs' batches); otherwise a private batch of
+        ``batch`` rows of this body (:meth:`ShapeBatch.of_surface`: spheres, ellipsoids, star
+        bodies; solved to 1e-12 rad, the generic solve's tolerance), one per batch size, whose
+        warm starts carry over between calls (a planner's rollouts of 2P + 1 rows).
+        """
+        if isinstance(self.surface, ShapeBatch):
+            return self.surface
+        if batch not in self._kernel_batches:
+            self._kernel_batches[batch] = ShapeBatch.of_surface(self.surface, batch)
+        return self._kernel_batches[batch]
+
     def _compiled_cf4(self, x, u, h, doubling: bool):
         """CF4 steps of every row in one compiled call (:func:`_plates_cf4`), or None.
 
-        None where the kernel does not apply (``compiled.ENABLED`` off, a surface without
-        ``kernel_support``, a moving lower plate).  A row the kernel gives up on because one of
-        its support solves is left to the generic solve is redone alone on the numpy path
-        (those rows' warm starts restored first, then the numpy model on a
-        :meth:`ShapeBatch.subset` of them, merged back): every other row keeps the kernel's
-        result.  A row that breaks the singularity rule at a stage (or whose numpy redo
-        raises) hands the whole call back: every slot is restored and None returned, so the
-        caller's numpy path repeats the call with the same queries and raises as before.
-        :data:`KERNEL_COUNTS` counts the calls, rows and fallbacks.
+        None where the kernel does not apply (``compiled.ENABLED`` off, a surface with no
+        ShapeBatch form (:meth:`_kernel_surface`), a moving lower plate).  A row the kernel
+        gives up on because one of its support solves is left to the generic solve is redone
+        alone on the numpy path (those rows' warm starts restored first, then the numpy model
+        on a :meth:`ShapeBatch.subset` of them, merged back): every other row keeps the
+        kernel's result.  A row that breaks the singularity rule at a stage (or whose numpy
+        redo raises) hands the whole call back: every slot is restored and None returned, so
+        the caller's numpy path repeats the call with the same queries and raises as before.
+        On a private batch (not the model's own surface) a row whose solve failed even alone
+        (:meth:`ShapeBatch.take_failures`) also hands the call back, so that the surface's own
+        solve raises as it would.  :data:`KERNEL_COUNTS` counts the calls, rows and fallbacks.
 
         Returns:
             (out [B, 17], coarse [B, 17], ε [B]): with ``doubling`` two steps of h/2, one of
             h and the Richardson estimate :meth:`doubling_error` of the first against the
             second; else one step of h (and None, None).
         """
-        kernel = getattr(self.surface, "kernel_support", None)
-        if not compiled.ENABLED or kernel is None or self.moving_lower:
+        if not compiled.ENABLED or self.moving_lower:
+            return None
+        B = np.shape(x)[0]
+        surface = self._kernel_surface(B)
+        if surface is None:
             return None
         # Fresh, writable C arrays: one numba signature whatever the callers pass (a read-only
         # broadcast view would compile the kernel once more).
         x = np.array(x, dtype=np.float64, order="C")
-        B = x.shape[0]
         u_in, h_in = u, h
         u, h = np.empty((B, 2)), np.empty(B)
         u[...], h[...] = u_in, h_in
-        saved = self.surface.save_slots()
+        saved = surface.save_slots()
         out = np.empty_like(x)
         coarse = np.empty_like(x) if doubling else out
         err = np.empty(B)
         status = np.zeros(B, dtype=np.int8)
         KERNEL_COUNTS["calls"] += 1
         KERNEL_COUNTS["rows"] += B
-        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *kernel(), out, coarse, err,
-                       status):
+        if _plates_cf4(x, u, h, doubling, self.min_gap_ratio, *surface.kernel_support(), out,
+                       coarse, err, status):
             t0 = time.perf_counter()
             bad = np.flatnonzero(status)
             redone = (status[bad] == 1).all() and self._numpy_rows(
-                bad, saved, x, u, h, doubling, out, coarse, err)
+                surface, bad, saved, x, u, h, doubling, out, coarse, err)
+            if redone and surface is not self.surface and surface.take_failures().any():
+                redone = False
             KERNEL_COUNTS["fallback_s"] += time.perf_counter() - t0
             if not redone:
-                self.surface.restore_slots(saved)
+                surface.restore_slots(saved)
                 KERNEL_COUNTS["whole_calls"] += 1
                 return None
             KERNEL_COUNTS["fallback_rows"] += bad.size
         return (out, coarse, err) if doubling else (out, None, None)
 
-    def _numpy_rows(self, rows, saved, x, u, h, doubling, out, coarse, err) -> bool:
-        """Redo ``rows`` of a kernel call on the numpy path, in place; False if it raised.
+    def _numpy_rows(self, surface, rows, saved, x, u, h, doubling, out, coarse, err) -> bool:
+        """Redo ``rows`` of a kernel call on ``surface`` on the numpy path; False if it raised.
 
-        ``saved``: the slots before the call (those rows' are put back first, so the numpy
-        path sees the warm starts the whole-batch numpy path would have seen).
+        Written in place.  ``saved``: the slots before the call (those rows' are put back
+        first, so the numpy path sees the warm starts the whole-batch numpy path would have
+        seen).
         """
-        self.surface.restore_slots(saved, rows)
+        surface.restore_slots(saved, rows)
         sub = copy.copy(self)
-        sub.surface = self.surface.subset(rows)
+        sub.surface = surface.subset(rows)
         try:
             if doubling:
                 fine, coarse_r = DriftlessSystem._doubling_pair(sub, x[rows], u[rows], h[rows])
@@ -244,7 +267,7 @@ class Plates(DriftlessSystem):
         except SingularConfigurationError:
             return False
         out[rows] = fine
-        self.surface.merge(rows, sub.surface)
+        surface.merge(rows, sub.surface)
         return True
 
     def doubling_step(self, x: np.ndarray, u: np.ndarray, h) -> tuple[np.ndarray, np.ndarray]:

@@ -10,10 +10,19 @@ rolled out as one batch.  Chosen by measurement over forward sensitivities: a ba
 plate–ball step is ~50× cheaper per state at batch 64 than at batch 1), and it works unchanged for
 every system, including those whose fields come from an iterative support solve.
 
+Speed (issue 16).  With state-independent fields (``fields_are_invariant``, the plate–ball) the
+rollout is batched over time as well: the n_steps·B increments in one call and
+:meth:`~rollrl.kinematics.base.DriftlessSystem.retract_sequence` (the exponentials in one call,
+multiplied pairwise).  A plates model of one body steps every interval in the compiled plates
+step (:meth:`~rollrl.kinematics.plates.Plates._kernel_surface`), one call per doubling trial.
+Both agree with the stepwise numpy rollout to round-off (``tests/test_planning.py``,
+``tests/test_compiled.py``).
+
 Accuracy (issue 19).  With ``step_tolerance`` (default 1e-5 rad) the integrator steps of each
 interval are chosen by the doubling control of :mod:`rollrl.kinematics.base`, but *one count
 for the whole batch*: interval t is integrated with n and with 2n CF4 steps, and n doubles
-until ε = θ(x_{2n}, x_n)/(2ᵖ − 1) ≤ step_tolerance for every row; x_{2n} is kept.  One count
+until ε = θ(x_{2n}, x_n)/(2ᵖ − 1) ≤ step_tolerance for every row; x_{2n} is kept (at n = 1
+one doubling trial, :meth:`~rollrl.kinematics.base.DriftlessSystem.doubling_step`).  One count
 per batch keeps E smooth in λ within a call, so the central differences of the Jacobian see no
 jump between their ± rows.  The count of each interval is remembered for the next call and
 halved when the estimate says half would pass with a fourfold margin (ε ≤ tol/64, as ε ∝ n⁻⁴),
@@ -96,9 +105,12 @@ class EndpointMap:
             return system.step(x, u, self.dt, self.substeps, validate=False)
         n = int(self.interval_substeps[t])
         while True:
-            coarse = system.step(x, u, self.dt, n, validate=False)
-            fine = system.step(x, u, self.dt, 2 * n, validate=False)
-            err = system.doubling_error(fine, coarse)
+            if n == 1:  # one doubling trial (one compiled call on the plates model)
+                fine, err = system.doubling_step(x, u, self.dt)
+            else:
+                coarse = system.step(x, u, self.dt, n, validate=False)
+                fine = system.step(x, u, self.dt, 2 * n, validate=False)
+                err = system.doubling_error(fine, coarse)
             if not np.all(err <= self.step_tolerance) and 2 * n <= MAX_SUBSTEPS \
                     and np.all(np.isfinite(err)):
                 n *= 2
@@ -108,6 +120,16 @@ class EndpointMap:
             shrink = n > self.substeps and np.all(err <= self.step_tolerance / 64.0)
             self.interval_substeps[t] = max(self.substeps, n // 2) if shrink else n
             return fine
+
+    def _increments(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ξ_t = dt Σᵢ gᵢ u_{t,i} of invariant fields for controls u [T, B, m] -> [T, B, n].
+
+        The fields do not depend on the state, so every (t, b) is evaluated in one call (at the
+        first row's state).
+        """
+        T, B, m = u.shape
+        xs = np.broadcast_to(x[:1], (T * B, x.shape[-1]))
+        return self.dt * self.system.velocity(xs, u.reshape(T * B, m)).reshape(T, B, -1)
 
     def grid_controls(self, lam: np.ndarray) -> np.ndarray:
         """Controls on the grid, λ [B, P] -> [n_steps, B, m]."""
@@ -132,8 +154,11 @@ class EndpointMap:
         """E(x₀, λ), [B, S] for λ [B, P] (x₀ a single state [S] or [1, S], already valid)."""
         x = np.broadcast_to(x0, (lam.shape[0], x0.shape[-1])).copy()
         u = self.grid_controls(lam)
-        for t in range(self.n_steps):
-            x = self._advance(x, u[t], t)
+        if self.system.fields_are_invariant:
+            x = self.system.retract_sequence(x, self._increments(x, u))
+        else:
+            for t in range(self.n_steps):
+                x = self._advance(x, u[t], t)
         if not np.all(np.isfinite(x)):
             raise RollrlError("the endpoint map produced a non-finite state")
         return x
