@@ -21,6 +21,7 @@ pytest.importorskip("numba")
 from rollrl.envs import make_vec_env
 from rollrl.envs.objects import object_set
 from rollrl.geometry import compiled
+from rollrl.geometry.charts import angle_between
 from rollrl.geometry.harmonics import real_sph_harm
 from rollrl.geometry.support import ShapeBatch, _fast_support, _RowHarmonics
 from rollrl.geometry.surface import contact_geometry_from_jet
@@ -443,3 +444,44 @@ def _one_body_maps(kind: str):
     # A reachable goal: where another control takes the body.
     goal = OrientationGoal(maps[2].system.rotation(maps[2].endpoint(x0, lam[:1]))[0])
     return maps, x0, lam[1:], goal
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_generic_support_solve_shrinks_per_row_bodies_with_their_own_coefficients(
+        monkeypatch, enabled):
+    # Rows of a _RowHarmonics are different bodies (per-row operands F[b]).  The generic solve
+    # drops the rows that converged; the jets of the rest must come from their own rows of F
+    # (a shrunk uv against the full F is the einsum mismatch of an env reset, issue 16).
+    monkeypatch.setattr(compiled, "ENABLED", enabled)
+    F, rows, _, rng = _rows(5, 60)
+    n = rng.standard_normal((60, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    surf = _RowHarmonics(F[rows], 4)
+
+    def alone(uv0):  # the unshrunk reference: each row solved in a batch of its own
+        return np.concatenate([_RowHarmonics(F[rows[i : i + 1]], 4).support_parameters(
+            n[i : i + 1], uv0[i : i + 1]) for i in range(60)])
+
+    uv0 = surf.initial_parameters(n)
+    uv0[:35] = alone(uv0)[:35]  # these converge at the first jet; the other 25 iterate
+    ref = alone(uv0)
+    sizes = []
+    jet_rows = _RowHarmonics.jet_rows
+
+    def recording(self, act, uv):
+        sizes.append(len(act))
+        return jet_rows(self, act, uv)
+
+    monkeypatch.setattr(_RowHarmonics, "jet_rows", recording)
+    uv = surf.support_parameters(n, uv0)
+    assert sizes and max(sizes) <= 25 and min(sizes) < 25  # the batch shrank, then shrank again
+    np.testing.assert_array_equal(uv[:35], uv0[:35])
+    # Each row's iterates are the same Newton steps as alone (its jet does not depend on the
+    # other rows), so they differ by the rounding of a 25-term sum (64·25 ε with margin) carried
+    # through the step δα = (K M)⁻¹ δn.
+    g = contact_geometry_from_jet(surf.jet(uv), strict=False)
+    cond = np.linalg.norm(np.linalg.inv(g.curvature @ g.metric), ord=2, axis=(1, 2))
+    atol = 64 * 25 * EPS * cond.max()
+    np.testing.assert_allclose(uv, ref, rtol=0, atol=atol)
+    # And they are support points to the solve's tolerance, each of its own body.
+    assert np.all(angle_between(g.normal, n) < 1e-12)

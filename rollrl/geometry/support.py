@@ -102,6 +102,10 @@ class _RowHarmonics(Surface):
         ]
         return radial_jet(rho, uv)
 
+    def jet_rows(self, rows: np.ndarray, uv: np.ndarray) -> SurfaceJet:
+        """The jet at uv [k, 2] of rows ``rows`` (int [k]): their coefficients, the same rows."""
+        return _RowHarmonics(self.F[rows], self.degree).jet(uv)
+
     def geometry_rows(self, rows: np.ndarray, uv: np.ndarray) -> ContactGeometry:
         """Montana's quantities of rows ``rows`` at uv [k, 2] (non-strict, for the numpy solve)."""
         sub = _RowHarmonics(self.F[rows], self.degree)
@@ -434,13 +438,20 @@ class ShapeBatch(Surface):
     # -- Surface ----------------------------------------------------------------------------------
     def jet(self, uv):
         """Chart jet at uv [B, 2] of each row's ρ (harmonic rows only; see the class doc)."""
-        uv = as_array("uv", uv, (2,))
+        return self._row_harmonics("jet").jet(as_array("uv", uv, (2,)))
+
+    def jet_rows(self, rows: np.ndarray, uv: np.ndarray) -> SurfaceJet:
+        """The jet at uv [k, 2] of rows ``rows`` (int [k]), each on its own body."""
+        return self._row_harmonics("jet_rows").jet_rows(rows, as_array("uv", uv, (2,)))
+
+    def _row_harmonics(self, caller: str) -> _RowHarmonics:
+        """Every row's ρ as one :class:`_RowHarmonics` (harmonic rows of one degree only)."""
         obj = self.assignment
         if self._closed[obj].any() or len({int(d) for d in self._degree[obj]}) != 1:
-            raise InvalidInputError("ShapeBatch.jet: needs rows that are all harmonic, of one "
-                                    "degree; use each object's surface instead")
+            raise InvalidInputError(f"ShapeBatch.{caller}: needs rows that are all harmonic, of "
+                                    "one degree; use each object's surface instead")
         N = int(self._degree[obj[0]])
-        return _RowHarmonics(self._F[N][obj], N).jet(uv)
+        return _RowHarmonics(self._F[N][obj], N)
 
     def support_point(self, n, uv0=None) -> np.ndarray:
         """s_b(n_b) for directions n [B, 3] (row b on body b), body frame, [B, 3]."""

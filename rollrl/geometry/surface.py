@@ -159,6 +159,17 @@ class Surface(ABC):
     def jet(self, uv: np.ndarray) -> SurfaceJet:
         """Point and partial derivatives to second order at α = uv ([..., 2])."""
 
+    def jet_rows(self, rows: np.ndarray, uv: np.ndarray) -> SurfaceJet:
+        """The jet at uv [k, 2] of entries ``rows`` (int [k]) of a batch of queries [B, 2].
+
+        The shrinking support solve (:meth:`support_parameters`) evaluates the directions still
+        iterating only.  A surface's jet is a function of α alone, so here the rows do not
+        matter; a surface whose batch rows are different bodies (per-row operands, e.g. the
+        rows of a :class:`~rollrl.geometry.support.ShapeBatch`) overrides this to take those
+        operands at the same ``rows``.
+        """
+        return self.jet(uv)
+
     # -- derived quantities --
     def _uv(self, uv) -> np.ndarray:
         return as_array("uv", uv, (2,))
@@ -239,7 +250,8 @@ class Surface(ABC):
         halved while it does not reduce the angle between n(α) and n*.  Warm-started from
         ``uv0`` (e.g. the previous step's contact) or :meth:`initial_parameters`.  Each
         iteration evaluates the jets of the directions not yet converged only (the batch
-        shrinks as rows converge; rows are independent, so the result is the same).
+        shrinks as rows converge; rows are independent, so the result is the same; a surface with
+        per-row operands takes them at the same rows, :meth:`jet_rows`).
 
         On an azimuth–elevation chart (:attr:`azimuth_elevation_chart`) the step is taken on the
         sphere of directions: d ← (d + t [d_u, d_v] δ)/|·| and α is read back from d.  Near a
@@ -333,7 +345,8 @@ class Surface(ABC):
             step = np.ones(erra.shape)
             for _ in range(30):
                 trial = trial_at(step)
-                g_t = contact_geometry_from_jet(self.jet(trial), name=self.name, strict=False)
+                g_t = contact_geometry_from_jet(self.jet_rows(act, trial), name=self.name,
+                                                strict=False)
                 err_t = angle_between(g_t.normal, na)
                 worse = (err_t >= erra) & may_halve
                 if not np.any(worse):
