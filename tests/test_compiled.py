@@ -485,3 +485,79 @@ def test_generic_support_solve_shrinks_per_row_bodies_with_their_own_coefficient
     np.testing.assert_allclose(uv, ref, rtol=0, atol=atol)
     # And they are support points to the solve's tolerance, each of its own body.
     assert np.all(angle_between(g.normal, n) < 1e-12)
+
+
+# -- the compiled step computes Plates' own kinematics only --------------------------------------
+def _normal_spin_plates():
+    """A Plates subclass with another contact law (ω_z = 0, soft fingers), and a plain one."""
+    from rollrl.geometry.so3 import cross
+    from rollrl.kinematics.plates import Plates
+
+    class NormalSpin(Plates):
+        def rates(self, x, u):
+            r = super().rates(x, u)
+            dh = r["d"] / np.linalg.norm(r["d"], axis=-1, keepdims=True)
+            omega = r["omega"] - (r["omega"][..., 2] / dh[..., 2])[..., None] * dh
+            return {**r, "omega": omega, "odot": cross(omega, x[..., 9:12] - r["c_bot"])}
+
+    class Plain(Plates):
+        """Adds nothing the kernel computes: still compiled."""
+
+    return Plates, NormalSpin, Plain
+
+
+@pytest.mark.parametrize("surface", ["ellipsoid", "env batch"])
+def test_a_plates_subclass_with_its_own_rates_is_not_stepped_by_the_kernel(monkeypatch, surface):
+    """Plates(Ellipsoid) and an env's ShapeBatch step in the kernel, which computes Plates.rates;
+    a subclass redefining ``rates`` must step with its own law (the numpy path), a subclass
+    redefining nothing the kernel computes keeps the kernel."""
+    from rollrl.geometry import Ellipsoid
+    from rollrl.kinematics import plates
+
+    Plates, NormalSpin, Plain = _normal_spin_plates()
+    rng = np.random.default_rng(7)
+    B = 8
+    if surface == "ellipsoid":
+        make = lambda: Ellipsoid((0.035, 0.03, 0.022))  # noqa: E731
+    else:
+        objs = object_set("mixed", "train").objects
+        assign = rng.integers(0, len(objs), B)
+        make = lambda: ShapeBatch(objs, assign)  # noqa: E731
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+
+    q = matrix_to_quat(random_rotations(B, rng))
+    u = 0.05 * rng.normal(size=(B, 2))
+    out = {}
+    for cls in (Plates, NormalSpin, Plain):
+        for enabled in (True, False):
+            monkeypatch.setattr(compiled, "ENABLED", enabled)
+            model = cls(make())
+            x0 = model.initial_state(q)
+            calls = plates.KERNEL_COUNTS["calls"]
+            out[cls, enabled] = model.step(x0, u, 0.2, substeps=4)
+            out[cls, enabled, "kernel"] = plates.KERNEL_COUNTS["calls"] > calls
+    assert out[Plates, True, "kernel"] and out[Plain, True, "kernel"]
+    assert not out[NormalSpin, True, "kernel"]
+    assert not any(out[cls, False, "kernel"] for cls in (Plates, NormalSpin, Plain))
+    # Each class as its own numpy model: kernel and numpy support points agree to ~1e-13 m (a
+    # few ε of the radius), the states after 4 steps to well within 1e-11.
+    for cls in (Plates, NormalSpin, Plain):
+        np.testing.assert_allclose(out[cls, True], out[cls, False], rtol=0, atol=1e-11)
+    # The laws differ by ω_z ≈ |ω| (an O(1) rotation rate): far beyond round-off.
+    assert np.abs(out[NormalSpin, True][:, :9] - out[Plates, True][:, :9]).max() > 1e-3
+
+
+def test_a_surface_subclass_that_redefines_its_body_has_no_shape_batch_form():
+    from rollrl.geometry import Ellipsoid, StarSurface
+
+    class Flattened(Ellipsoid):  # another support map on the same axes
+        def support_point(self, n, uv0=None):
+            return 0.5 * super().support_point(n, uv0)
+
+    class Named(StarSurface):  # the same body under another name
+        pass
+
+    star = StarSurface.random(6, seed=2, amplitude=0.15)
+    assert ShapeBatch.of_surface(Ellipsoid((0.035, 0.03, 0.022)), 4) is not None
+    assert ShapeBatch.of_surface(Flattened((0.035, 0.03, 0.022)), 4) is None
+    assert ShapeBatch.of_surface(Named(star.coefficients), 4) is not None

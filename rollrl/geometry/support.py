@@ -247,6 +247,21 @@ class _Body:
     centrally_symmetric: bool
 
 
+_BODY_METHODS = ("jet", "point", "support_parameters", "support_point", "support_function")
+"""What defines a surface's body and its support map (:meth:`ShapeBatch.of_surface`)."""
+
+
+def _plain(surface: Surface, base: type, extra: tuple[str, ...] = ()) -> bool:
+    """Whether ``surface`` is a ``base`` that keeps ``base``'s body and support map.
+
+    True where its class redefines none of :data:`_BODY_METHODS` and ``extra``: the ShapeBatch
+    form of ``base`` then computes the same body.
+    """
+    cls = type(surface)
+    return isinstance(surface, base) and all(
+        getattr(cls, m) is getattr(base, m) for m in _BODY_METHODS + extra)
+
+
 class ShapeBatch(Surface):
     """B convex bodies, row b of every batched query belonging to body b.
 
@@ -341,14 +356,17 @@ class ShapeBatch(Surface):
         :class:`~rollrl.geometry.analytic.Ellipsoid` about the origin (closed form), a
         :class:`~rollrl.geometry.star.StarSurface` (the warm-started harmonic solve, to
         ``tol``: the default is the tolerance of :meth:`Surface.support_parameters`, so the
-        support points agree with the surface's own to round-off).
+        support points agree with the surface's own to round-off).  A subclass that redefines
+        the body or its support queries (:data:`_BODY_METHODS`) has no ShapeBatch form; one
+        that only adds to them (a fitted
+        :class:`~rollrl.reconstruction.harmonic_fit.ReconstructedSurface`) keeps its base's.
         """
-        if isinstance(surface, Sphere | Ellipsoid):
+        if _plain(surface, Sphere) or _plain(surface, Ellipsoid):
             if np.any(surface.center != 0.0):
                 return None
             axes = surface.semi_axes if isinstance(surface, Ellipsoid) else [surface.radius] * 3
             body = _Body(tuple(float(a) for a in axes), np.zeros(1), True)
-        elif isinstance(surface, StarSurface) and type(surface).jet is StarSurface.jet:
+        elif _plain(surface, StarSurface, ("radius", "radius_jet")):
             body = _Body(None, surface.coefficients, surface.centrally_symmetric)
         else:
             return None

@@ -51,6 +51,12 @@ back whole to the numpy path (the singularity rule); ``fallback_s``: wall second
 kinds of fallback.  Read and reset freely (``KERNEL_COUNTS.clear()``); nothing depends on it.
 """
 
+KERNEL_METHODS = ("contacts", "rates", "velocity", "rotation", "vector_part", "retract", "_cf4",
+                  "_doubling_pair")
+"""The methods of a :class:`Plates` model that its compiled step computes in their stead: a
+model whose class redefines any of them steps on the numpy path (``doubling_error`` is called
+after the kernel where redefined, :meth:`Plates.doubling_step`)."""
+
 
 class Plates(DriftlessSystem):
     """A strictly convex object between two parallel horizontal plates.
@@ -181,22 +187,35 @@ class Plates(DriftlessSystem):
     def _kernel_surface(self, batch: int) -> ShapeBatch | None:
         """The ShapeBatch the compiled step of ``batch`` rows queries, or None.
 
+        None where the model redefines a method the kernel computes (:meth:`_kernel_is_exact`).
         The surface itself when it is one (the envs' batches); otherwise a private batch of
         ``batch`` rows of this body (:meth:`ShapeBatch.of_surface`: spheres, ellipsoids, star
         bodies; solved to 1e-12 rad, the generic solve's tolerance), one per batch size, whose
         warm starts carry over between calls (a planner's rollouts of 2P + 1 rows).
         """
+        if not self._kernel_is_exact():
+            return None
         if isinstance(self.surface, ShapeBatch):
             return self.surface
         if batch not in self._kernel_batches:
             self._kernel_batches[batch] = ShapeBatch.of_surface(self.surface, batch)
         return self._kernel_batches[batch]
 
+    def _kernel_is_exact(self) -> bool:
+        """Whether the compiled step computes this model.
+
+        True where its class redefines none of :data:`KERNEL_METHODS`; a subclass with its own
+        ``rates`` (another contact law, say) steps on the numpy path, which calls them.
+        """
+        cls = type(self)
+        return all(getattr(cls, m) is getattr(Plates, m) for m in KERNEL_METHODS)
+
     def _compiled_cf4(self, x, u, h, doubling: bool):
         """CF4 steps of every row in one compiled call (:func:`_plates_cf4`), or None.
 
-        None where the kernel does not apply (``compiled.ENABLED`` off, a surface with no
-        ShapeBatch form (:meth:`_kernel_surface`), a moving lower plate).  A row the kernel
+        None where the kernel does not apply (``compiled.ENABLED`` off, a model whose class
+        redefines what the kernel computes or a surface with no ShapeBatch form
+        (:meth:`_kernel_surface`), a moving lower plate).  A row the kernel
         gives up on because one of its support solves is left to the generic solve is redone
         alone on the numpy path (those rows' warm starts restored first, then the numpy model
         on a :meth:`ShapeBatch.subset` of them, merged back): every other row keeps the
