@@ -21,11 +21,14 @@ pytest.importorskip("numba")
 from rollrl.envs import make_vec_env
 from rollrl.envs.objects import object_set
 from rollrl.geometry import compiled
+from rollrl.geometry.charts import angle_between
 from rollrl.geometry.harmonics import real_sph_harm
 from rollrl.geometry.support import ShapeBatch, _fast_support, _RowHarmonics
 from rollrl.geometry.surface import contact_geometry_from_jet
 
 EPS = np.finfo(float).eps
+PLAN_ATOL = 1e-8
+"""Controls (m/s) of two plans whose rollouts differ by round-off (tests/test_planning.py)."""
 
 
 def _rows(seed: int, k: int):
@@ -356,3 +359,205 @@ def test_plates_cf4_redoes_only_the_rows_that_need_the_generic_solve(monkeypatch
         np.testing.assert_allclose(system.surface._slot_uv[i], alone.surface._slot_uv[0],
                                    rtol=0, atol=1e-10)
     assert np.abs(fine[1:] - x[1:]).max() > 1e-4  # the other rows rolled
+
+
+# -- the planner's rollouts on one body: Plates(surface) through a private ShapeBatch -----------
+def _one_body(kind: str):
+    from rollrl.geometry import Ellipsoid, StarSurface
+
+    if kind == "ellipsoid":
+        return Ellipsoid((0.035, 0.03, 0.022))
+    star = StarSurface.random(6, seed=2, amplitude=0.15)
+    assert star.is_convex
+    return star
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", "star"])
+def test_one_body_support_batch_matches_the_surface(kind):
+    """ShapeBatch.of_surface answers as the surface's own support map, to round-off.
+
+    Both solves converge by Newton to 1e-12 rad; the point then moves by at most the radius of
+    curvature (≤ 0.1 m here) times that angle, 1e-13 m (closed form: a few ε times the radius).
+    """
+    surface = _one_body(kind)
+    rng = np.random.default_rng(4)
+    n = rng.normal(size=(64, 3))
+    batch = ShapeBatch.of_surface(surface, 64)
+    for _ in range(3):  # cold, then warm-started from the last answer
+        np.testing.assert_allclose(batch.support_point(n), surface.support_point(n), rtol=0,
+                                   atol=1e-13)
+        n = n + 0.05 * rng.normal(size=n.shape)
+    assert not batch.take_failures().any()
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", pytest.param("star", marks=pytest.mark.slow)])
+def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, kind):
+    """The endpoint map of Plates(Ellipsoid) / Plates(StarSurface) in the compiled plates step
+    against the numpy model: the endpoints, their Jacobian, and a plan on each.
+
+    The support points agree to 1e-13 m (above), so the states after 10 CF4 doubling trials
+    agree to ~1e-12 and the central differences (step 1e-6) to 1e-12/1e-6 = 1e-6; the plans to
+    the round-off of their Jacobians carried along the path (``PLAN_ATOL``, derived in
+    tests/test_planning.py).  The star's numpy plan (cold generic solves) takes minutes on a
+    loaded machine, hence ``slow``; its rollouts and Jacobian are checked by the default run
+    (:func:`test_planner_jacobian_on_a_star_body_matches_numpy`).
+    """
+    from rollrl.kinematics import plates
+    from rollrl.planning import ContinuationPlanner
+
+    maps, x0, lam, goal = _one_body_maps(kind)
+    calls = plates.KERNEL_COUNTS["calls"]
+    fast = [maps[0].endpoint(x0, lam), ContinuationPlanner(maps[0]).plan(x0, goal)]
+    assert plates.KERNEL_COUNTS["calls"] > calls  # the kernel served the rollouts
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    ref = [maps[1].endpoint(x0, lam), ContinuationPlanner(maps[1]).plan(x0, goal)]
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+    assert fast[1].success and ref[1].success
+    np.testing.assert_allclose(fast[1].controls, ref[1].controls, rtol=0, atol=PLAN_ATOL)
+
+
+def test_planner_jacobian_on_a_star_body_matches_numpy(monkeypatch):
+    """Residual and central-difference Jacobian of a star body, compiled against numpy.
+
+    States to 1e-12 (above), so J to 1e-12 / (2·1e-6) ≈ 1e-6 at the most.
+    """
+    maps, x0, lam, goal = _one_body_maps("star")
+    fast = maps[0].residual_and_jacobian(x0, lam[0], goal)
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    ref = maps[1].residual_and_jacobian(x0, lam[0], goal)
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast[1], ref[1], rtol=0, atol=1e-6)
+    assert np.abs(ref[1]).max() > 1.0  # the Jacobian is not trivially small
+
+
+def _one_body_maps(kind: str):
+    """Three endpoint maps of Plates(body) (10 steps, 1 harmonic), a state, 12 λ and a goal."""
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+    from rollrl.kinematics.plates import Plates
+    from rollrl.planning import EndpointMap, FourierBasis, OrientationGoal
+
+    surface = _one_body(kind)
+    rng = np.random.default_rng(5)
+    maps = [EndpointMap(Plates(surface), FourierBasis(2, 1, 0.5), n_steps=10) for _ in range(3)]
+    x0 = maps[0].system.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    lam = rng.normal(size=(13, 6)) * 0.05
+    # A reachable goal: where another control takes the body.
+    goal = OrientationGoal(maps[2].system.rotation(maps[2].endpoint(x0, lam[:1]))[0])
+    return maps, x0, lam[1:], goal
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_generic_support_solve_shrinks_per_row_bodies_with_their_own_coefficients(
+        monkeypatch, enabled):
+    # Rows of a _RowHarmonics are different bodies (per-row operands F[b]).  The generic solve
+    # drops the rows that converged; the jets of the rest must come from their own rows of F
+    # (a shrunk uv against the full F is the einsum mismatch of an env reset, issue 16).
+    monkeypatch.setattr(compiled, "ENABLED", enabled)
+    F, rows, _, rng = _rows(5, 60)
+    n = rng.standard_normal((60, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    surf = _RowHarmonics(F[rows], 4)
+
+    def alone(uv0):  # the unshrunk reference: each row solved in a batch of its own
+        return np.concatenate([_RowHarmonics(F[rows[i : i + 1]], 4).support_parameters(
+            n[i : i + 1], uv0[i : i + 1]) for i in range(60)])
+
+    uv0 = surf.initial_parameters(n)
+    uv0[:35] = alone(uv0)[:35]  # these converge at the first jet; the other 25 iterate
+    ref = alone(uv0)
+    sizes = []
+    jet_rows = _RowHarmonics.jet_rows
+
+    def recording(self, act, uv):
+        sizes.append(len(act))
+        return jet_rows(self, act, uv)
+
+    monkeypatch.setattr(_RowHarmonics, "jet_rows", recording)
+    uv = surf.support_parameters(n, uv0)
+    assert sizes and max(sizes) <= 25 and min(sizes) < 25  # the batch shrank, then shrank again
+    np.testing.assert_array_equal(uv[:35], uv0[:35])
+    # Each row's iterates are the same Newton steps as alone (its jet does not depend on the
+    # other rows), so they differ by the rounding of a 25-term sum (64·25 ε with margin) carried
+    # through the step δα = (K M)⁻¹ δn.
+    g = contact_geometry_from_jet(surf.jet(uv), strict=False)
+    cond = np.linalg.norm(np.linalg.inv(g.curvature @ g.metric), ord=2, axis=(1, 2))
+    atol = 64 * 25 * EPS * cond.max()
+    np.testing.assert_allclose(uv, ref, rtol=0, atol=atol)
+    # And they are support points to the solve's tolerance, each of its own body.
+    assert np.all(angle_between(g.normal, n) < 1e-12)
+
+
+# -- the compiled step computes Plates' own kinematics only --------------------------------------
+def _normal_spin_plates():
+    """A Plates subclass with another contact law (ω_z = 0, soft fingers), and a plain one."""
+    from rollrl.geometry.so3 import cross
+    from rollrl.kinematics.plates import Plates
+
+    class NormalSpin(Plates):
+        def rates(self, x, u):
+            r = super().rates(x, u)
+            dh = r["d"] / np.linalg.norm(r["d"], axis=-1, keepdims=True)
+            omega = r["omega"] - (r["omega"][..., 2] / dh[..., 2])[..., None] * dh
+            return {**r, "omega": omega, "odot": cross(omega, x[..., 9:12] - r["c_bot"])}
+
+    class Plain(Plates):
+        """Adds nothing the kernel computes: still compiled."""
+
+    return Plates, NormalSpin, Plain
+
+
+@pytest.mark.parametrize("surface", ["ellipsoid", "env batch"])
+def test_a_plates_subclass_with_its_own_rates_is_not_stepped_by_the_kernel(monkeypatch, surface):
+    """Plates(Ellipsoid) and an env's ShapeBatch step in the kernel, which computes Plates.rates;
+    a subclass redefining ``rates`` must step with its own law (the numpy path), a subclass
+    redefining nothing the kernel computes keeps the kernel."""
+    from rollrl.geometry import Ellipsoid
+    from rollrl.kinematics import plates
+
+    Plates, NormalSpin, Plain = _normal_spin_plates()
+    rng = np.random.default_rng(7)
+    B = 8
+    if surface == "ellipsoid":
+        make = lambda: Ellipsoid((0.035, 0.03, 0.022))  # noqa: E731
+    else:
+        objs = object_set("mixed", "train").objects
+        assign = rng.integers(0, len(objs), B)
+        make = lambda: ShapeBatch(objs, assign)  # noqa: E731
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+
+    q = matrix_to_quat(random_rotations(B, rng))
+    u = 0.05 * rng.normal(size=(B, 2))
+    out = {}
+    for cls in (Plates, NormalSpin, Plain):
+        for enabled in (True, False):
+            monkeypatch.setattr(compiled, "ENABLED", enabled)
+            model = cls(make())
+            x0 = model.initial_state(q)
+            calls = plates.KERNEL_COUNTS["calls"]
+            out[cls, enabled] = model.step(x0, u, 0.2, substeps=4)
+            out[cls, enabled, "kernel"] = plates.KERNEL_COUNTS["calls"] > calls
+    assert out[Plates, True, "kernel"] and out[Plain, True, "kernel"]
+    assert not out[NormalSpin, True, "kernel"]
+    assert not any(out[cls, False, "kernel"] for cls in (Plates, NormalSpin, Plain))
+    # Each class as its own numpy model: kernel and numpy support points agree to ~1e-13 m (a
+    # few ε of the radius), the states after 4 steps to well within 1e-11.
+    for cls in (Plates, NormalSpin, Plain):
+        np.testing.assert_allclose(out[cls, True], out[cls, False], rtol=0, atol=1e-11)
+    # The laws differ by ω_z ≈ |ω| (an O(1) rotation rate): far beyond round-off.
+    assert np.abs(out[NormalSpin, True][:, :9] - out[Plates, True][:, :9]).max() > 1e-3
+
+
+def test_a_surface_subclass_that_redefines_its_body_has_no_shape_batch_form():
+    from rollrl.geometry import Ellipsoid, StarSurface
+
+    class Flattened(Ellipsoid):  # another support map on the same axes
+        def support_point(self, n, uv0=None):
+            return 0.5 * super().support_point(n, uv0)
+
+    class Named(StarSurface):  # the same body under another name
+        pass
+
+    star = StarSurface.random(6, seed=2, amplitude=0.15)
+    assert ShapeBatch.of_surface(Ellipsoid((0.035, 0.03, 0.022)), 4) is not None
+    assert ShapeBatch.of_surface(Flattened((0.035, 0.03, 0.022)), 4) is None
+    assert ShapeBatch.of_surface(Named(star.coefficients), 4) is not None
