@@ -312,6 +312,8 @@ _PLATEROLL_WIDE = (
      "2 M", {0: "ablations/plateroll-world-seed0"}),
     ("the headline resumed to 4 M steps", "`plateroll.yaml`, 4 M", "4 M",
      {0: "ablations/plateroll-4M-seed0"}),
+    ("the headline with 256 × 256 networks", "`plateroll_large.yaml`", "2 M",
+     {0: "ablations/plateroll-large-seed0"}),
 )
 
 
