@@ -110,6 +110,9 @@ def test_plateball_length_scale_follows_the_radius_unless_given():
      "finite number > 0, got 0.0"),
     ("rollrl/PlateBall-v0", {"max_friction_ratio": float("inf")}, "max_friction_ratio .* inf"),
     ("rollrl/PlateRoll-v0", {"max_friction_ratio": True}, "max_friction_ratio .* got True"),
+    ("rollrl/PlateRoll-v0", {"soft_friction_ratio": 0.0}, "soft_friction_ratio must be a finite "
+     "number > 0, got 0.0"),
+    ("rollrl/PlateBall-v0", {"soft_friction_ratio": float("nan")}, "soft_friction_ratio .* nan"),
     ("rollrl/PlateRoll-v0", {"substeps": 0}, "substeps"),
     ("rollrl/PlateRoll-v0", {"sensor_noise": "loud"}, "sensor_noise"),
     ("rollrl/PlateRoll-v0", {"shape_degree": 11}, "shape_degree"),

@@ -597,6 +597,10 @@ class RollingCore:
         if rw.cost_to_go > 0:
             terms["reward_cost_to_go"] = rw.cost_to_go * (
                 self.prev_cost_to_go - self.cost_to_go) / task.length_scale
+        if rw.friction > 0:  # ρ at the step's end; a lost contact (inf) counts as 2
+            rho = np.minimum(contact_axis_ratio(*self.physics.contacts(), strict=False), 2.0)
+            terms["reward_friction"] = -rw.friction * np.maximum(
+                0.0, rho - task.soft_friction_ratio) ** 2
         reward = sum(terms.values())
         self.prev_error = self.error.copy()
         self.prev_cost_to_go = self.cost_to_go.copy()
@@ -666,6 +670,8 @@ class RollingCore:
             info[name] = zero.copy() if terms is None else terms[name]
         if self.task.position_goal:
             info["reward_position"] = zero.copy() if terms is None else terms["reward_position"]
+        if self.task.reward.friction > 0:
+            info["reward_friction"] = zero.copy() if terms is None else terms["reward_friction"]
         if self.task.reward.cost_to_go > 0:
             info["cost_to_go"] = self.cost_to_go.copy()
             info["reward_cost_to_go"] = zero.copy() if terms is None else terms[

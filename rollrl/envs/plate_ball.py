@@ -77,6 +77,9 @@ class PlateBallEnv(RollingEnv):
     With ``reward={"cost_to_go": w}`` (w > 0) a potential-based shaping term
     w·(c_prev − c)/ℓ is added, c the continuation planner's plate travel to the goal
     (:mod:`rollrl.envs.cost_to_go`), in ``info`` as ``reward_cost_to_go`` and ``cost_to_go`` (m).
+    With ``reward={"friction": w}`` the step costs w·max(0, ρ − ρ_soft)², ρ the friction ratio
+    at its end and ρ_soft the ``soft_friction_ratio`` argument (default 0.6), in ``info`` as
+    ``reward_friction``.
 
     ## Starting state
 
@@ -118,6 +121,7 @@ class PlateBallEnv(RollingEnv):
     | `spin_fraction` | 0 | fraction of spin episodes: upright start, goal turned about e_z |
     | `spin_max_angle` | 0.6 | rad; the largest turn of a spin episode |
     | `max_friction_ratio` | None | end episodes whose friction ratio rises past it (training) |
+    | `soft_friction_ratio` | 0.6 | ratio above which `reward.friction` costs |
     | `position_goal` | False | also ask for a lower-contact position |
     | `position_threshold` | 0.005 | m |
     | `goal_position_radius` | 0.03 | m |

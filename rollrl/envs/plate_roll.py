@@ -163,6 +163,7 @@ class PlateRollEnv(RollingEnv):
     | `goal_max_angle`, `position_goal`, `position_threshold` | | as `PlateBall-v0` |
     | `spin_fraction`, `spin_max_angle` | 0, 0.6 | as `PlateBall-v0` (training only; suites pin 0) |
     | `max_friction_ratio` | None | as `PlateBall-v0` (training only; suites pin None) |
+    | `soft_friction_ratio` | 0.6 | as `PlateBall-v0` (the friction cost's threshold) |
     | `goal_position_radius`, `reward`, `clock_periods` | | as `PlateBall-v0` |
     | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |

@@ -16,10 +16,15 @@ Reward of a step (weights :class:`RewardWeights`)::
 
     r = w_progress (θ_prev − θ) + w_position (δ_prev − δ)/ℓ − w_action |a|²
         + w_success·[success] − w_singular·[singular] + w_cost_to_go (c_prev − c)/ℓ
+        − w_friction max(0, ρ − ρ_soft)²
 
 c is the continuation planner's cost-to-go: the plate travel it needs from the true error
 rotation, for the sphere of the body's mean radius (:mod:`rollrl.envs.cost_to_go`; off by
 default).  The progress and cost-to-go terms are potential-based shaping (Φ = −θ, Φ = −c).
+ρ = |d_xy|/d_z is the friction ratio at the step's end (``info["friction_ratio"]``; 2 while a
+contact is lost) and ρ_soft = ``soft_friction_ratio``: the friction cost (off by default) teaches
+paths that keep the contacts well inside the cone, which MuJoCo's plates need (docs/results.md,
+*In MuJoCo physics*).
 
 Success: θ < success_threshold (and δ < position_threshold with a position goal), judged on
 the true state; it terminates the episode, as does the singularity rule of the physics (and,
@@ -108,6 +113,9 @@ class RewardWeights(Weights):
     """Penalty on the step that hits the singularity rule (the episode ends there)."""
     cost_to_go: float = 0.0
     """Per length scale ℓ of decrease of the planner's cost-to-go c (module doc); 0: off."""
+    friction: float = 0.0
+    """Cost per step of max(0, ρ − soft_friction_ratio)², ρ the friction ratio (module doc);
+    0: off."""
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,8 @@ class TaskConfig:
     ``info["singular"]``, the singular penalty); a start above it may still turn back.  The
     analytic contacts hold at any ratio; in MuJoCo a plate loses the body once the ratio nears
     0.9–1 (docs/results.md, *In MuJoCo physics*).  None: no limit; else > 0."""
+    soft_friction_ratio: float = 0.6
+    """ρ_soft of the friction cost (``reward.friction``): ratios above it cost, > 0."""
     position_goal: bool = False
     """Also ask for a lower-contact position p_g (observed, rewarded, needed for success)."""
     position_threshold: float = 0.005
@@ -185,6 +195,11 @@ class TaskConfig:
                                 or not np.isfinite(lim) or lim <= 0):
             raise InvalidInputError(f"max_friction_ratio must be None or a finite number > 0, "
                                     f"got {lim!r}")
+        soft = self.soft_friction_ratio
+        if isinstance(soft, bool) or not isinstance(soft, int | float) or not np.isfinite(soft) \
+                or soft <= 0:
+            raise InvalidInputError(f"soft_friction_ratio must be a finite number > 0, "
+                                    f"got {soft!r}")
         if self.goal_max_angle is not None and not 0 < self.goal_max_angle <= np.pi:
             raise InvalidInputError(
                 f"goal_max_angle must be None or in (0, π] rad, got {self.goal_max_angle!r}"

@@ -36,6 +36,12 @@ class TriangleMesh:
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
+    def centroid(self) -> np.ndarray:
+        """Centre of the enclosed volume (uniform density), [3] (m): tetrahedra from the origin."""
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        v = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0  # signed tetrahedron volumes
+        return (v[:, None] * (a + b + c)).sum(axis=0) / (4.0 * v.sum())
+
 
 def icosphere(subdivisions: int = 3) -> TriangleMesh:
     """Unit icosphere: 10·4ᵏ + 2 vertices, 20·4ᵏ faces for k subdivisions."""
