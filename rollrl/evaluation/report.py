@@ -199,6 +199,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                                deterministic=False)),
         _full_row("clock-feature agent (`plateroll-clock-seed0`)",
                   ev.contender("ablations/plateroll-clock-seed0", e, deterministic=True)),
+        _full_row("headline + friction limit 0.8 (`plateroll_ratio.yaml`; 50 episodes)",
+                  ev.contender("ablations/plateroll-ratio-seed0", e, deterministic=True)),
+        _full_row("headline + friction cost (`plateroll_friction.yaml`; 50 episodes)",
+                  ev.contender("ablations/plateroll-friction-seed0", e, deterministic=True)),
     ])
 
 
@@ -314,6 +318,8 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-4M-seed{s}" for s in (0, 1, 2)}),
     ("the headline with 256 × 256 networks", "`plateroll_large.yaml`", "2 M",
      {0: "ablations/plateroll-large-seed0"}),
+    ("the headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_friction.yaml`",
+     "2 M", {0: "ablations/plateroll-friction-seed0"}),
 )
 
 
