@@ -183,7 +183,12 @@ class ContinuationPlanner:
             "path_steps": 0,
         }
 
+        last = {"lam": None}  # the last Jacobian's λ and its (r, J, ratio)
+
         def jac(lam_):
+            # The refinement starts where the path ended, whose Jacobian the corrector has.
+            if last["lam"] is not None and np.array_equal(lam_, last["lam"]):
+                return last["value"]
             if stats["jacobian_evals"] >= cfg.max_jacobians:
                 raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
             if stats["jacobian_evals"] - attempt_start[0] >= cfg.attempt_jacobians:
@@ -193,7 +198,9 @@ class ContinuationPlanner:
             stats["jacobian_evals"] += 1
             r_, J_ = emap.residual_and_jacobian(x0, lam_, goal)
             s_ = np.linalg.svd(J_ @ self._Linv_T, compute_uv=False)
-            return r_, J_, (s_[-1] / s_[0] if s_[0] > 0 else 0.0)
+            last.update(lam=np.array(lam_, copy=True),
+                        value=(r_, J_, s_[-1] / s_[0] if s_[0] > 0 else 0.0))
+            return last["value"]
 
         def regularize(lam_):
             """Perturb λ until J has full rank (the randomized remedy)."""
