@@ -1,7 +1,8 @@
 """Planner benchmark: continuation vs shooting vs flatness on seeded random goal sets.
 
 Run:  .venv/bin/python benchmarks/bench_planning.py [--goals 200] [--sets ...]
-      [--planners continuation ...] [--json FILE]
+      [--planners continuation ...] [--jacobian forward|central]
+      [--json FILE]
 
 Sets (each start and goal drawn from a fixed seed, the same for every planner):
 
@@ -18,7 +19,8 @@ All planners use a Fourier basis with 3 harmonics, T = 1 s, executed on 40 steps
 "CPU ms" is the process's CPU time per plan (one thread, so it is the plan's compute whatever
 else loads the machine; the wall time is the planner's own ``wall_time``); "vs plate–ball" is a
 planner's median CPU time on a set over its median on the first set of the run
-(``plateball-3d`` by default), measured in the same process.
+(``plateball-3d`` by default), measured in the same process.  ``--jacobian`` sets the endpoint
+map's differences (``EndpointMap(jacobian=...)``: P + 1 or 2P + 1 rows per Jacobian).
 """
 
 from __future__ import annotations
@@ -54,8 +56,8 @@ N_STEPS = 40
 PLANNERS = ("continuation", "shooting", "flatness")
 
 
-def planners_for(system, flat: bool, names=PLANNERS):
-    emap = EndpointMap(system, FourierBasis(2, 3, 1.0), n_steps=N_STEPS)
+def planners_for(system, flat: bool, names=PLANNERS, jacobian="forward"):
+    emap = EndpointMap(system, FourierBasis(2, 3, 1.0), n_steps=N_STEPS, jacobian=jacobian)
     out = [ContinuationPlanner(emap), ShootingPlanner(emap)]
     if flat:
         out.append(FlatnessPlanner(emap))
@@ -116,13 +118,14 @@ def reconstructed_surface():
     return _RECON["s"]
 
 
-def run_set(name: str, n: int, seed: int, names=PLANNERS) -> dict[str, dict[str, float]]:
+def run_set(name: str, n: int, seed: int, names=PLANNERS,
+            jacobian="forward") -> dict[str, dict[str, float]]:
     rows: dict[str, list] = {}
     cache = {}
     for sys, x0, goal, extra in tqdm(list(tasks(name, n, seed)), desc=name, leave=False):
         key = id(sys)
         if key not in cache:
-            cache = {key: planners_for(sys, isinstance(sys, PlateBall), names)}
+            cache = {key: planners_for(sys, isinstance(sys, PlateBall), names, jacobian)}
         for planner in cache[key]:
             cpu = time.process_time()
             plan = planner.plan(x0, goal)
@@ -171,6 +174,8 @@ def main() -> None:
     )
     parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jacobian", default="forward", choices=["forward", "central"],
+                        help="the endpoint map's differences (EndpointMap(jacobian=...))")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args()
     results = {}
@@ -183,7 +188,7 @@ def main() -> None:
     first: dict[str, float] = {}
     for name in args.sets:
         try:
-            results[name] = run_set(name, args.goals, args.seed, args.planners)
+            results[name] = run_set(name, args.goals, args.seed, args.planners, args.jacobian)
         except ImportError as exc:
             print(f"| {name} | skipped: {exc} |")
             continue

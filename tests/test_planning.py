@@ -74,6 +74,62 @@ def test_jacobian_matches_independent_differences(rng):
         np.testing.assert_allclose(J[:, j], fd, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("body", ["ball", "ellipsoid"])
+def test_forward_jacobian_differs_from_central_by_its_truncation_term(body, rng):
+    """J_forward − J_central = (h/2) ∂²r/∂λⱼ² + O(h²) + round-off, column by column.
+
+    ∂²r/∂λⱼ² from central second differences at H = 1e-3.  What is left: the two Jacobians'
+    O(h²) terms (≈ h²|r⁽³⁾|/6 = 2e-13·|r⁽³⁾|) and the second difference's (h/2)(H²/12)|r⁽⁴⁾|
+    ≈ 4e-14·|r⁽⁴⁾|, small beside round-off; the round-off of the forward J 2δ/h and of the
+    central δ/h, with δ ≤ 1e-12 the endpoint's noise between rows (the support solve's
+    tolerance, rad; fixed steps, so every call rolls out one function of λ), and (h/2)·4δ/H²
+    of the second difference: 3e-6 in all.  The bias itself is ≈ 7e-5 here, so a central J in
+    the forward's place, a wrong step (2h: twice the bias) or a wrong sign or factor (|J| ≈ 15)
+    fails.
+    """
+    system = PlateBall(R) if body == "ball" else Plates(Ellipsoid((0.035, 0.03, 0.022)))
+    kw = dict(n_steps=20, step_tolerance=None)
+    fwd = EndpointMap(system, FourierBasis(2, 3, 1.0), **kw)
+    cen = EndpointMap(system, FourierBasis(2, 3, 1.0), jacobian="central", **kw)
+    assert fwd.jacobian == "forward"  # the default
+    goal = OrientationGoal(random_rotations(1, rng)[0])
+    x0 = system.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    lam = rng.standard_normal(14) * 0.05
+    r_f, J_f = fwd.residual_and_jacobian(x0, lam, goal)
+    r_c, J_c = cen.residual_and_jacobian(x0, lam, goal)
+    np.testing.assert_allclose(r_f, r_c, rtol=0, atol=1e-12)
+    h, H, P = fwd.fd_step, 1e-3, 14  # max |λ| < 1: the step is fd_step itself
+    r = cen.residual(x0, np.concatenate([lam[None], lam + H * np.eye(P), lam - H * np.eye(P)]),
+                     goal)
+    bias = 0.5 * h * (r[1 : P + 1] - 2 * r[0] + r[P + 1 :]).T / H**2
+    tol = 3e-6
+    assert np.abs(bias).max() > 10 * tol
+    np.testing.assert_allclose(J_f - J_c, bias, rtol=0, atol=tol)
+
+
+def test_endpoint_map_rejects_an_unknown_jacobian():
+    with pytest.raises(InvalidInputError, match=r"jacobian .*'exact'"):
+        EndpointMap(PlateBall(R), FourierBasis(2, 3, 1.0), jacobian="exact")
+    em = EndpointMap(PlateBall(R), FourierBasis(2, 3, 1.0), jacobian="central")
+    assert em.with_steps(20).jacobian == "central"
+
+
+def test_forward_jacobian_keeps_an_ellipsoids_abnormal_extremal_rank_deficient():
+    """At λ = 0 the forward differences' O(h) bias must not lift J's rank above rank_tol.
+
+    A single coefficient moves the body along one input's field, whose vertical rotation is
+    zero at every order, so the bias leaves σ_min ≈ 0 (the plate–ball's case is
+    :func:`test_randomized_remedy_recovers_from_rank_deficient_start`).
+    """
+    system = Plates(Ellipsoid((0.035, 0.03, 0.022)))
+    em = EndpointMap(system, FourierBasis(2, 3, 1.0), n_steps=20)
+    planner = ContinuationPlanner(em)
+    goal = OrientationGoal(exp_so3(np.array([0.0, 0.0, 1.0])))
+    _, J = em.residual_and_jacobian(system.initial_state(), np.zeros(14), goal)
+    s = np.linalg.svd(J @ planner._Linv_T, compute_uv=False)
+    assert s[-1] / s[0] < 1e-3 * planner.config.rank_tol
+
+
 def _execute(system, x0, plan):
     """Run the plan's controls through the model independently of the planner.
 
@@ -121,6 +177,25 @@ def test_ellipsoid_plan_reaches_goal_when_executed(rng):
     assert rotation_angle_between(sys.rotation(x_fine)[0], R_goal) < 1e-4
     _, c_bot = sys.contacts(plan.trajectory)
     assert np.abs(c_bot[:, 2]).max() < 1e-6
+
+
+def test_forward_and_central_jacobians_plan_alike_on_an_ellipsoid(rng):
+    """Both difference Jacobians reach the goal; the plans' travel agrees within 1 %.
+
+    The energy steps stop when the energy falls by less than 1 % (``_refine``), so two runs
+    whose Jacobians differ by the forward bias (≈ 1e-5 of J) can stop a step apart.
+    """
+    sys = Plates(Ellipsoid((0.035, 0.03, 0.022)))
+    x0 = sys.initial_state(matrix_to_quat(random_rotations(1, rng)))
+    R_goal = random_rotations(1, rng)[0]
+    plans = [ContinuationPlanner(EndpointMap(sys, FourierBasis(2, 3, 1.0), n_steps=30,
+                                             jacobian=j)).plan(x0, OrientationGoal(R_goal))
+             for j in ("forward", "central")]
+    for plan in plans:
+        assert plan.success, plan.reason
+        x_end = _execute(sys, x0, plan)
+        assert rotation_angle_between(sys.rotation(x_end)[0], R_goal) < 1e-6
+    assert plans[0].plate_travel == pytest.approx(plans[1].plate_travel, rel=1e-2)
 
 
 def test_randomized_remedy_recovers_from_rank_deficient_start():

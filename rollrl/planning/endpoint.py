@@ -4,11 +4,23 @@ Notation (docs/design.md §3.8): λ ∈ R^P coefficients of a :class:`~rollrl.pl
 the controls are executed piecewise-constant on ``n_steps`` intervals of length dt = T/n_steps;
 E(x₀, λ) is the state after them; r(λ) = goal.residual(E(x₀, λ)) ∈ R^k; J = ∂r/∂λ ∈ R^{k×P}.
 
-The Jacobian is taken by batched central differences: the 2P perturbed coefficient vectors are
-rolled out as one batch.  Chosen by measurement over forward sensitivities: a batched rollout of
-2P + 1 states costs only a few single rollouts (``benchmarks/bench_kinematics.py``: the
-plate–ball step is ~50× cheaper per state at batch 64 than at batch 1), and it works unchanged for
-every system, including those whose fields come from an iterative support solve.
+The Jacobian is taken by batched differences: the perturbed coefficient vectors and λ itself
+are rolled out as one batch, so every row shares the batch's step counts (below).  Forward
+differences (``jacobian="forward"``, the default) take P + 1 rows, J = (r(λ + h eⱼ) − r(λ))/h;
+central ones (``"central"``) 2P + 1 rows, (r(λ + h eⱼ) − r(λ − h eⱼ))/2h.  Forward is the
+default by measurement (issue 16, docs/performance.md): a plates model's rollout costs about its
+row count (the compiled step is arithmetic-bound: 15 rows 0.54× the time of 29 on an
+ellipsoid), so a plan costs ≈ 0.57× on an ellipsoid and 0.52× on a reconstructed body, with
+the same Jacobian counts, successes and plate travels to 3–4 digits; its O(h) error,
+(h/2) ∂²r/∂λⱼ² ≈ 1e-5 of J at h = 1e-6, only slows Newton's last digits, which the plans'
+tolerance (|r| < 1e-6, checked on a fresh rollout) does not see.  A bias of that size can hide a
+rank deficiency below ``ContinuationConfig.rank_tol`` = 1e-7 only where J's smallest singular
+value is within that bias; at the abnormal λ = 0 of the plate–ball and an ellipsoid the
+forward J keeps σ_min/σ_max ≈ 1e-11 (``tests/test_planning.py``).  Differences, not forward
+sensitivities (a tangent-linear rollout): they work unchanged for every system, including
+those whose fields come from an iterative support solve, and a tangent row through the plates
+step and its support solve would cost about a primal row (performance.md's estimate), no less
+than a difference row.
 
 Speed (issue 16).  With state-independent fields (``fields_are_invariant``, the plate–ball) the
 rollout is batched over time as well: the n_steps·B increments in one call and
@@ -23,8 +35,8 @@ interval are chosen by the doubling control of :mod:`rollrl.kinematics.base`, bu
 for the whole batch*: interval t is integrated with n and with 2n CF4 steps, and n doubles
 until ε = θ(x_{2n}, x_n)/(2ᵖ − 1) ≤ step_tolerance for every row; x_{2n} is kept (at n = 1
 one doubling trial, :meth:`~rollrl.kinematics.base.DriftlessSystem.doubling_step`).  One count
-per batch keeps E smooth in λ within a call, so the central differences of the Jacobian see no
-jump between their ± rows.  The count of each interval is remembered for the next call and
+per batch keeps E smooth in λ within a call, so the differences of the Jacobian see no jump
+between their rows.  The count of each interval is remembered for the next call and
 halved when the estimate says half would pass with a fourfold margin (ε ≤ tol/64, as ε ∝ n⁻⁴),
 so a wild iterate does not make every later rollout expensive; across calls E can change by
 about the tolerance where a count changes.  ``step_tolerance=None`` gives ``substeps`` fixed
@@ -40,6 +52,9 @@ from rollrl.errors import InvalidInputError, RollrlError
 from rollrl.kinematics.base import MAX_SUBSTEPS, DriftlessSystem, check_tolerance
 from rollrl.planning.bases import ControlBasis
 
+JACOBIANS = ("forward", "central")
+"""Values of ``EndpointMap(jacobian=...)`` (module doc)."""
+
 
 class EndpointMap:
     """E(x₀, λ) for a system and a basis, executed on a grid of ``n_steps`` intervals.
@@ -50,9 +65,11 @@ class EndpointMap:
         n_steps: control intervals on [0, T].
         substeps: integrator steps per interval (ignored for exact invariant fields); the
             fewest, with a ``step_tolerance``.
-        fd_step: central-difference step on λ for the Jacobian.
+        fd_step: difference step on λ for the Jacobian (relative to max(1, max |λ|)).
         step_tolerance: orientation error (rad) allowed per interval and row (module doc);
             None: fixed ``substeps``.
+        jacobian: "forward" differences (P + 1 rows per Jacobian, the default) or "central"
+            (2P + 1 rows; the earlier default); module doc.
 
     Attributes:
         interval_substeps: the count n each interval starts from in the next call, int
@@ -67,6 +84,7 @@ class EndpointMap:
         substeps: int = 1,
         fd_step: float = 1e-6,
         step_tolerance: float | None = 1e-5,
+        jacobian: str = "forward",
     ):
         if basis.n_inputs != system.n_inputs:
             raise InvalidInputError(
@@ -81,6 +99,9 @@ class EndpointMap:
         self.substeps = int(substeps)
         self.fd_step = positive("fd_step", fd_step)
         self.step_tolerance = check_tolerance("step_tolerance", step_tolerance)
+        if jacobian not in JACOBIANS:
+            raise InvalidInputError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}")
+        self.jacobian = jacobian
         self.interval_substeps = np.full(self.n_steps, self.substeps, dtype=np.int64)
         self._executed = np.full(self.n_steps, 2 * self.substeps, dtype=np.int64)
         self.dt = basis.horizon / self.n_steps
@@ -90,7 +111,7 @@ class EndpointMap:
         """The same map with the same dt over ``n_steps`` intervals (horizon n_steps·dt)."""
         basis = self.basis.with_horizon(int(n_steps) * self.dt)
         return EndpointMap(self.system, basis, int(n_steps), self.substeps, self.fd_step,
-                           self.step_tolerance)
+                           self.step_tolerance, self.jacobian)
 
     def executed_substeps(self) -> np.ndarray:
         """CF4 steps per interval of the last rollout, int [n_steps] (2n with step control)."""
@@ -166,15 +187,20 @@ class EndpointMap:
     def residual_and_jacobian(
         self, x0: np.ndarray, lam: np.ndarray, goal
     ) -> tuple[np.ndarray, np.ndarray]:
-        """r(λ) [k] and J = ∂r/∂λ [k, P] by batched central differences (one rollout)."""
+        """r(λ) [k] and J = ∂r/∂λ [k, P] by batched differences (one rollout, module doc)."""
         P = lam.shape[-1]
         h = self.fd_step * max(1.0, float(np.abs(lam).max()))
-        batch = np.empty((2 * P + 1, P))
+        central = self.jacobian == "central"
+        batch = np.empty((2 * P + 1 if central else P + 1, P))
         batch[0] = lam
         batch[1 : P + 1] = lam + h * np.eye(P)
-        batch[P + 1 :] = lam - h * np.eye(P)
+        if central:
+            batch[P + 1 :] = lam - h * np.eye(P)
         r = goal.residual(self.system, self.endpoint(x0, batch))
-        J = (r[1 : P + 1] - r[P + 1 :]).T / (2 * h)
+        if central:
+            J = (r[1 : P + 1] - r[P + 1 :]).T / (2 * h)
+        else:
+            J = (r[1 : P + 1] - r[0]).T / h
         return r[0], J
 
     def residual(self, x0: np.ndarray, lam: np.ndarray, goal) -> np.ndarray:
