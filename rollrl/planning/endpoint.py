@@ -10,17 +10,18 @@ differences (``jacobian="forward"``, the default) take P + 1 rows, J = (r(λ + h
 central ones (``"central"``) 2P + 1 rows, (r(λ + h eⱼ) − r(λ − h eⱼ))/2h.  Forward is the
 default by measurement (issue 16, docs/performance.md): a plates model's rollout costs about its
 row count (the compiled step is arithmetic-bound: 15 rows 0.54× the time of 29 on an
-ellipsoid), so a plan costs ≈ 0.57× on an ellipsoid and 0.52× on a reconstructed body, with
-the same Jacobian counts, successes and plate travels to 3–4 digits; its O(h) error,
-(h/2) ∂²r/∂λⱼ² ≈ 1e-5 of J at h = 1e-6, only slows Newton's last digits, which the plans'
+ellipsoid), so a plan costs ≈ 0.55× on an ellipsoid and 0.52× on a reconstructed body, with
+the same Jacobian counts, successes and plate travels to 3 digits; its O(h) error,
+(h/2) ∂²r/∂λⱼ² ≈ 5e-6 of J at h = 1e-6, only slows Newton's last digits, which the plans'
 tolerance (|r| < 1e-6, checked on a fresh rollout) does not see.  A bias of that size can hide a
 rank deficiency below ``ContinuationConfig.rank_tol`` = 1e-7 only where J's smallest singular
 value is within that bias; at the abnormal λ = 0 of the plate–ball and an ellipsoid the
 forward J keeps σ_min/σ_max ≈ 1e-11 (``tests/test_planning.py``).  Differences, not forward
 sensitivities (a tangent-linear rollout): they work unchanged for every system, including
-those whose fields come from an iterative support solve, and a tangent row through the plates
-step and its support solve would cost about a primal row (performance.md's estimate), no less
-than a difference row.
+those whose fields come from an iterative support solve; by performance.md's estimate a
+tangent row would cost about a difference row on an ellipsoid (closed-form support) and 2–4×
+less on a star body, for a compiled tangent of the plates step not written.  Broyden updates of
+J in the planner were measured and did not pay (performance.md).
 
 Speed (issue 16).  With state-independent fields (``fields_are_invariant``, the plate–ball) the
 rollout is batched over time as well: the n_steps·B increments in one call and
