@@ -396,7 +396,7 @@ def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, 
     against the numpy model: the endpoints, their Jacobian, and a plan on each.
 
     The support points agree to 1e-13 m (above), so the states after 10 CF4 doubling trials
-    agree to ~1e-12 and the central differences (step 1e-6) to 1e-12/1e-6 = 1e-6; the plans to
+    agree to ~1e-12 and the forward differences (step 1e-6) to 2·1e-12/1e-6 = 2e-6; the plans to
     the round-off of their Jacobians carried along the path (``PLAN_ATOL``, derived in
     tests/test_planning.py).  The star's numpy plan (cold generic solves) takes minutes on a
     loaded machine, hence ``slow``; its rollouts and Jacobian are checked by the default run
@@ -417,16 +417,18 @@ def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, 
 
 
 def test_planner_jacobian_on_a_star_body_matches_numpy(monkeypatch):
-    """Residual and central-difference Jacobian of a star body, compiled against numpy.
+    """Residual and forward-difference Jacobian (the default) of a star body, compiled against
+    numpy.
 
-    States to 1e-12 (above), so J to 1e-12 / (2·1e-6) ≈ 1e-6 at the most.
+    States to 1e-12 (above), so J, a difference of two rows over h = 1e-6, to
+    2·1e-12 / 1e-6 = 2e-6 at the most.
     """
     maps, x0, lam, goal = _one_body_maps("star")
     fast = maps[0].residual_and_jacobian(x0, lam[0], goal)
     monkeypatch.setattr(compiled, "ENABLED", False)
     ref = maps[1].residual_and_jacobian(x0, lam[0], goal)
     np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(fast[1], ref[1], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast[1], ref[1], rtol=0, atol=2e-6)
     assert np.abs(ref[1]).max() > 1.0  # the Jacobian is not trivially small
 
 

@@ -22,8 +22,8 @@ from rollrl.planning import (
 
 R = 0.03
 PLAN_ATOL = 1e-8
-"""Controls (m/s) of two plans whose rollouts differ by round-off δ ≈ 1e-14: the central
-differences (step h = 1e-6) then differ by δ/h ≈ 1e-8 relative, and each of the ~20 path and
+"""Controls (m/s) of two plans whose rollouts differ by round-off δ ≈ 1e-14: the forward
+differences (step h = 1e-6) then differ by 2δ/h ≈ 2e-8 relative, and each of the ~20 path and
 Newton steps moves λ along the solution set by that fraction of |u| ≤ 0.3 m/s: ≲ 1e-8 (seen:
 ≤ 3e-11)."""
 
