@@ -203,6 +203,12 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   ev.contender("ablations/plateroll-ratio-seed0", e, deterministic=True)),
         _full_row("headline + friction cost (`plateroll_friction.yaml`; 50 episodes)",
                   ev.contender("ablations/plateroll-friction-seed0", e, deterministic=True)),
+        _full_row("headline + 10× friction cost (`plateroll_friction_strong.yaml`; 50 episodes)",
+                  ev.contender("ablations/plateroll-friction-strong-seed0", e,
+                               deterministic=True)),
+        _full_row("headline + friction limit 0.85 costing 10 (`plateroll_ratio_costly.yaml`; "
+                  "50 episodes)",
+                  ev.contender("ablations/plateroll-ratio-costly-seed0", e, deterministic=True)),
     ])
 
 
@@ -320,6 +326,10 @@ _PLATEROLL_WIDE = (
      {0: "ablations/plateroll-large-seed0"}),
     ("the headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_friction.yaml`",
      "2 M", {0: "ablations/plateroll-friction-seed0"}),
+    ("the headline + a 10× friction cost from 0.7 (`friction: 50`)",
+     "`plateroll_friction_strong.yaml`", "2 M", {0: "ablations/plateroll-friction-strong-seed0"}),
+    ("the headline + a friction limit of 0.85 whose end costs 10",
+     "`plateroll_ratio_costly.yaml`", "2 M", {0: "ablations/plateroll-ratio-costly-seed0"}),
 )
 
 
