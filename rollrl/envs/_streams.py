@@ -44,31 +44,35 @@ def seed_key(seed) -> np.ndarray:
         return _mix(s * _GOLDEN + np.uint64(0x632BE59BD9B4E019))
 
 
-def uniform(key: np.ndarray, counter: np.ndarray, stream: int, n: int) -> np.ndarray:
-    """N uniforms in [0, 1) per env, float64 [k, n].
+def uniform(key: np.ndarray, counter: np.ndarray, stream, n: int) -> np.ndarray:
+    """N uniforms in [0, 1) per env, float64 [k, n] (or [k, S, n] for S streams).
 
     Args:
         key: env keys, uint64 [k].
         counter: episode (or step) counters, uint64 [k].
-        stream: which independent stream (e.g. :data:`RESET_STREAM`).
+        stream: which independent stream (e.g. :data:`RESET_STREAM`), or several, int [S]
+            (each the same draws as that stream alone: the sensor's k readings of a step at once).
         n: draws per env.
     """
     key = np.asarray(key, dtype=np.uint64)
     counter = np.asarray(counter, dtype=np.uint64)
+    streams = np.asarray(stream, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        base = _mix(key ^ _mix(counter * _GOLDEN + np.uint64(stream) * _M1))
-        j = (np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN)[None, :]
-        z = _mix(base[:, None] + j)
+        if streams.ndim:
+            key, counter = key[:, None], counter[:, None]
+        base = _mix(key ^ _mix(counter * _GOLDEN + streams * _M1))
+        j = np.arange(1, n + 1, dtype=np.uint64) * _GOLDEN
+        z = _mix(base[..., None] + j)
     return (z >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
-def normal(key: np.ndarray, counter: np.ndarray, stream: int, n: int) -> np.ndarray:
-    """N standard normals per env by the Box–Muller transform, float64 [k, n]."""
+def normal(key: np.ndarray, counter: np.ndarray, stream, n: int) -> np.ndarray:
+    """N standard normals per env by the Box–Muller transform, float64 [k, n] ([k, S, n])."""
     m = (n + 1) // 2
     u = uniform(key, counter, stream, 2 * m)
-    r = np.sqrt(-2.0 * np.log1p(-u[:, :m]))  # 1 − u ∈ (0, 1]: finite logarithm
-    t = 2.0 * np.pi * u[:, m:]
-    return np.concatenate([r * np.cos(t), r * np.sin(t)], axis=1)[:, :n]
+    r = np.sqrt(-2.0 * np.log1p(-u[..., :m]))  # 1 − u ∈ (0, 1]: finite logarithm
+    t = 2.0 * np.pi * u[..., m:]
+    return np.concatenate([r * np.cos(t), r * np.sin(t)], axis=-1)[..., :n]
 
 
 def haar_quaternions(normals4: np.ndarray) -> np.ndarray:

@@ -153,22 +153,47 @@ class _RowNormals:
     """A stand-in for the sensor's ``Generator``: standard normals per sub-env stream.
 
     Row b of a draw of shape [B, ...] comes from (key_b, counter_b, call), so the sensor noise of
-    a sub-env does not depend on the other sub-envs; ``begin`` starts a step's draws.
+    a sub-env does not depend on the other sub-envs; ``begin`` starts a step's draws.  With
+    ``readings`` = k set, a draw of shape [B, k, ...] is the k readings of a step at once:
+    reading j's part is what the j-th of k successive single-reading draws would give, each
+    reading taking ``draws`` calls (:data:`~rollrl.sensing.ForceTorqueSensor.NOISE_DRAWS`).
     """
 
     def __init__(self, num_envs: int):
         self.key = np.zeros(num_envs, dtype=np.uint64)
         self.counter = np.zeros(num_envs, dtype=np.uint64)
         self.call = 0
+        self.readings: int | None = None
+        self.draws = 1
+        self._first = 0  # self.call before the batched readings
 
     def begin(self, key: np.ndarray, counter: np.ndarray) -> None:
         self.key, self.counter, self.call = key, counter, 0
 
+    def begin_readings(self, k: int, draws: int) -> None:
+        """The next draws are k readings of ``draws`` calls each, batched ([B, k, ...])."""
+        self.readings, self.draws, self._first = int(k), int(draws), self.call
+
+    def end_readings(self) -> None:
+        """Back to single draws, after the k readings' calls."""
+        self.call = self._first + self.readings * self.draws
+        self.readings = None
+
     def standard_normal(self, shape) -> np.ndarray:
         shape = tuple(np.atleast_1d(shape))
-        n = int(np.prod(shape[1:])) if len(shape) > 1 else 1
         self.call += 1
-        z = _streams.normal(self.key, self.counter, _streams.NOISE_STREAM + 16 * self.call, n)
+        if self.readings is None:
+            n = int(np.prod(shape[1:])) if len(shape) > 1 else 1
+            z = _streams.normal(self.key, self.counter, _streams.NOISE_STREAM + 16 * self.call, n)
+            return z.reshape(shape)
+        k = self.readings
+        if len(shape) < 2 or shape[1] != k or self.call - self._first > self.draws:
+            raise RollrlError(f"_RowNormals: a batched draw of {k} readings must have shape "
+                              f"[B, {k}, ...] and come within its {self.draws} calls, got "
+                              f"{shape} as call {self.call - self._first}")
+        n = int(np.prod(shape[2:]))
+        calls = self._first + self.draws * np.arange(k) + (self.call - self._first)
+        z = _streams.normal(self.key, self.counter, _streams.NOISE_STREAM + 16 * calls, n)
         return z.reshape(shape)
 
 
@@ -204,7 +229,7 @@ class SensingEstimate:
         self.upper = np.zeros((B, 3))  # last valid located contacts
         self.lower = np.zeros((B, 3))
         self.coefficients = np.zeros((B, self.p))
-        self._readings: list[tuple[np.ndarray, ...]] = []  # the current step's readings
+        self._readings: tuple[np.ndarray, ...] | None = None  # the current step's readings
         self.P = np.zeros((B, 6, 6))  # covariance of the pose estimate (δθ, δo), rad², m²
         self.residual = np.zeros(B)  # the last correction's normalized residual (0: none)
         # Step at which each coverage direction was first covered (a large number: not yet).
@@ -216,23 +241,34 @@ class SensingEstimate:
         self.noise.begin(key, counter)
 
     def _measure(self, physics: GripperPhysics, rows=None):
-        """Read the F/T sensor of rows (all if None) and locate their contacts.
-
-        The noise of successive readings within one step comes from successive calls of the
-        step's stream (:meth:`begin_step`), so every reading of a sub-env has its own draws.
-        """
+        """Read the F/T sensor of rows (all if None) and locate their contacts (one reading)."""
         F, M = physics.wrench()
         s = physics.plate_position()
         if rows is not None:
             F, M, s = F[rows], M[rows], s[rows]
-        FF = np.sum(F * F, axis=1, keepdims=True)
-        axis_point = s + np.cross(F, M) / np.where(FF > 0, FF, 1.0)  # on the wrench axis
-        reading = self.sensor.measure(s, axis_point, F)
-        est = self.sensor.locate_contacts(reading, s, s[:, 2])
+        est = self._locate(F, M, s)
         ok = est.valid
         dst = np.flatnonzero(ok) if rows is None else rows[ok]
         self.upper[dst], self.lower[dst] = est.upper[ok], est.lower[ok]
         return est
+
+    def _locate(self, F, M, s):
+        """The sensor model and contact location of wrenches (F, M) [..., 3] at plates s.
+
+        F, M, s [n, 3] are one reading; [B, k, 3] the k readings of a step at once (the noise
+        of reading j is the j-th of k successive readings' draws of the step's stream,
+        :meth:`begin_step`, so every reading of a sub-env has its own draws).
+        """
+        FF = np.sum(F * F, axis=-1, keepdims=True)
+        axis_point = s + np.cross(F, M) / np.where(FF > 0, FF, 1.0)  # on the wrench axis
+        if F.ndim == 3:
+            self.noise.begin_readings(F.shape[1], self.sensor.NOISE_DRAWS)
+        try:
+            reading = self.sensor.measure(s, axis_point, F)
+        finally:
+            if F.ndim == 3:
+                self.noise.end_readings()
+        return self.sensor.locate_contacts(reading, s, s[..., 2])
 
     def reset(self, rows, physics: GripperPhysics, key, counter) -> None:
         """Start the estimate of sub-envs ``rows`` (int [k]) from a first reading.
@@ -282,12 +318,16 @@ class SensingEstimate:
         """
         h = dt / k
         self.begin_step(key, counter)
-        for _ in range(k):  # sequential in time; batched over the sub-envs
+        B = physics.num_envs
+        F, M, s, v_up = (np.empty((B, k, 3)) for _ in range(4))
+        for j in range(k):  # sequential in time; batched over the sub-envs
             live = ~physics.singular()[:, None]
             gap0 = physics.plate_position()[:, 2]
             physics.step(v, h)
-            gdot = (physics.plate_position()[:, 2] - gap0) / h
-            self.read(physics, np.concatenate([v, gdot[:, None]], axis=1) * live)
+            s[:, j] = physics.plate_position()
+            v_up[:, j] = np.concatenate([v, ((s[:, j, 2] - gap0) / h)[:, None]], axis=1) * live
+            F[:, j], M[:, j] = physics.wrench()
+        self.read(F, M, s, v_up)
         refit = np.flatnonzero(t % self.config.shape_every == 0)
         self.end_step(physics, h, refit, t)
 
@@ -305,15 +345,26 @@ class SensingEstimate:
             r = float(self.coefficients[row, 0] / np.sqrt(4 * np.pi))
             return Sphere(max(r, 1e-3))
 
-    def read(self, physics: GripperPhysics, v_up: np.ndarray) -> None:
-        """One sensor period ended: read the sensor and locate the contacts (kept for the step).
+    def read(self, F: np.ndarray, M: np.ndarray, s: np.ndarray, v_up: np.ndarray) -> None:
+        """A control step's k sensor periods ended: read the sensor, locate the contacts.
+
+        All k readings at once (the sensor model and the location are element-wise, and the
+        readings do not feed back into the physics): the last valid located contacts are kept,
+        the readings held for :meth:`end_step`.
 
         Args:
-            physics: the backend, after the period.
-            v_up: the upper plate's velocity over the period, [B, 3] (ġ in z).
+            F: the force on the upper plate after each period, [B, k, 3] (N).
+            M: the torque about p_top after each period, [B, k, 3] (N·m).
+            s: the upper plate's position p_top after each period, [B, k, 3].
+            v_up: the upper plate's velocity over each period, [B, k, 3] (ġ in z).
         """
-        est = self._measure(physics)
-        self._readings.append((est.upper, est.lower, est.valid, v_up))
+        est = self._locate(F, M, s)
+        valid = est.valid
+        k = valid.shape[1]
+        rows = np.flatnonzero(valid.any(axis=1))
+        last = k - 1 - np.argmax(valid[rows, ::-1], axis=1)  # each row's last valid reading
+        self.upper[rows], self.lower[rows] = est.upper[rows, last], est.lower[rows, last]
+        self._readings = (est.upper, est.lower, valid, v_up)
 
     def end_step(self, physics: GripperPhysics, h: float, refit, t: np.ndarray) -> None:
         """Close a control step of k periods of h seconds.
@@ -323,8 +374,8 @@ class SensingEstimate:
         samples to the reconstruction and coverage, refits rows ``refit``; t [B] is the step
         count after this step.
         """
-        up, low, valid, v_up = (np.stack(a, axis=1) for a in zip(*self._readings, strict=True))
-        self._readings = []
+        up, low, valid, v_up = self._readings
+        self._readings = None
         R_before = self.pose.R.copy()
         self.pose.update_readings(up, low, valid, v_up, np.zeros_like(v_up), h)
         if self.config.pose_correction:

@@ -155,6 +155,10 @@ class ForceTorqueSensor:
         seed: seed of the noise generator (readings are reproducible).
     """
 
+    NOISE_DRAWS = 2
+    """Calls of ``rng.standard_normal`` per :meth:`measure` (force, then torque): a batch of k
+    readings in one call draws as k successive calls would (the envs' per-reading streams)."""
+
     def __init__(
         self,
         noise: SensorNoise | None = None,

@@ -28,6 +28,12 @@ pair with a reading without contact fall back to the trapezoid.  The error per s
 O(h⁴) against the trapezoid's O(h²) (at 8 readings per step on an aspect-3.6 ellipsoid,
 17× smaller; README, Sensing).  The origin o is integrated by the trapezoid per period.
 
+:meth:`PoseIntegrator.update_readings` runs compiled (numba, :func:`_readings_kernel`) where
+:data:`rollrl.geometry.compiled.ENABLED`: a control step is ~10 updates and 5 Magnus steps per
+sub-env, each a few dozen numpy calls on [B, 3] arrays, so the numpy path is its calls' fixed
+cost; the kernel is the same arithmetic row by row (agreeing to round-off; ``ROLLRL_COMPILED=0``
+keeps the numpy reference, ``tests/test_compiled.py`` compares them).
+
 The body frame is the estimate's own: at reset it is (R₀, o₀) as given — by default the world
 axes and the midpoint of the contacts, which lies inside a convex body — so reconstructed shapes
 live in that frame.
@@ -38,10 +44,14 @@ coordinates ρ = |p|, u = atan2(p_y, p_x), v = atan2(p_z, hypot(p_x, p_y)).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rollrl._validation import as_array
 from rollrl.errors import InvalidInputError
+from rollrl.geometry import compiled
+from rollrl.geometry.compiled import _njit, _njit_inline
 from rollrl.geometry.so3 import cross, exp_so3
 
 
@@ -182,6 +192,16 @@ class PoseIntegrator:
             raise InvalidInputError(f"update_readings: c_upper must be [B={self.n_envs}, k, 3], "
                                     f"got {c1.shape}")
         k = c1.shape[1]
+        if compiled.ENABLED and valid.shape == c1.shape[:2] and vu.shape == c1.shape \
+                and vl.shape == c1.shape:
+            # The state in fresh C arrays, updated in place (one numba signature).
+            state = [np.array(a, dtype=t, order="C") for a, t in (
+                (self.R, np.float64), (self.o, np.float64), (self._c1, np.float64),
+                (self._c2, np.float64), (self._ok, np.bool_))]
+            _readings_kernel(*state, *(np.ascontiguousarray(a) for a in (c1, c2, valid, vu, vl)),
+                             float(h))
+            self.R, self.o, self._c1, self._c2, self._ok = state
+            return
         j = 0
         while j < k:
             if j + 1 < k:
@@ -221,3 +241,138 @@ class PoseIntegrator:
         p = np.einsum("bji,bkj->bki", self.R, c - self.o[:, None, :])
         mask = np.repeat(np.asarray(valid, dtype=bool)[:, None], 2, axis=1)
         return np.where(mask[..., None], p, np.nan), mask
+
+
+# -- the compiled update_readings ------------------------------------------------------------------
+@_njit_inline
+def _omega_row(cu, cl, vu, vl, gap_rate, out):
+    """ω = d × (ċ₁ − ċ₂)/|d|² of one instant into out [3] (:func:`angular_velocity_from_contacts`).
+
+    ``gap_rate``: the upper plate's z velocity from the instant's own contacts
+    (:func:`_node_omega`) instead of vu[2].
+    """
+    d0, d1, d2 = cu[0] - cl[0], cu[1] - cl[1], cu[2] - cl[2]
+    if gap_rate:
+        g = -(d0 * (vu[0] - vl[0]) + d1 * (vu[1] - vl[1])) / d2
+        r2 = (vl[2] + g) - vl[2]
+    else:
+        r2 = vu[2] - vl[2]
+    r0, r1 = vu[0] - vl[0], vu[1] - vl[1]
+    dd = (d0 * d0 + d1 * d1) + d2 * d2
+    out[0] = (d1 * r2 - d2 * r1) / dd
+    out[1] = (d2 * r0 - d0 * r2) / dd
+    out[2] = (d0 * r1 - d1 * r0) / dd
+
+
+@_njit_inline
+def _rotate_row(w0, w1, w2, R_in, R_out, E):
+    """R_out = exp([w]×) R_in for one rotation (Rodrigues as :func:`exp_so3`; E [3, 3] scratch)."""
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = math.sqrt(th2)
+    if th < 1e-4:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / (th * th)
+    W = ((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))
+    for i in range(3):
+        for j in range(3):
+            ww = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
+            E[i, j] = ((1.0 if i == j else 0.0) + a * W[i][j]) + b * ww
+    for i in range(3):
+        for j in range(3):
+            R_out[i, j] = E[i, 0] * R_in[0, j] + E[i, 1] * R_in[1, j] + E[i, 2] * R_in[2, j]
+
+
+@_njit_inline
+def _update_row(R, o, c1p, c2p, ok, cu, cl, valid, vu, vl, dt, ws, we, E, Rt):
+    """:meth:`PoseIntegrator.update` of one row; returns the row's new ``_ok``.
+
+    R [3, 3], o [3] and the last contacts c1p, c2p [3] are updated in place.
+    """
+    if valid and ok:
+        _omega_row(c1p, c2p, vu, vl, False, ws)
+        _omega_row(cu, cl, vu, vl, False, we)
+        e0, e1, e2 = o[0] - c2p[0], o[1] - c2p[1], o[2] - c2p[2]
+        s0 = vl[0] + (ws[1] * e2 - ws[2] * e1)
+        s1 = vl[1] + (ws[2] * e0 - ws[0] * e2)
+        s2 = vl[2] + (ws[0] * e1 - ws[1] * e0)
+        p0, p1, p2 = o[0] + dt * s0 - cl[0], o[1] + dt * s1 - cl[1], o[2] + dt * s2 - cl[2]
+        n0 = vl[0] + (we[1] * p2 - we[2] * p1)
+        n1 = vl[1] + (we[2] * p0 - we[0] * p2)
+        n2 = vl[2] + (we[0] * p1 - we[1] * p0)
+        _rotate_row(dt * (0.5 * (ws[0] + we[0])), dt * (0.5 * (ws[1] + we[1])),
+                    dt * (0.5 * (ws[2] + we[2])), R, Rt, E)
+        for i in range(3):
+            for j in range(3):
+                R[i, j] = Rt[i, j]
+        o[0] = o[0] + 0.5 * dt * (s0 + n0)
+        o[1] = o[1] + 0.5 * dt * (s1 + n1)
+        o[2] = o[2] + 0.5 * dt * (s2 + n2)
+    if valid:
+        for i in range(3):
+            c1p[i] = cu[i]
+            c2p[i] = cl[i]
+    return ok or valid
+
+
+@_njit
+def _readings_kernel(R, o, c1p, c2p, okp, c1, c2, valid, vu, vl, h):
+    """:meth:`PoseIntegrator.update_readings` row by row, in place.
+
+    The state R [B, 3, 3], o, the last contacts c1p, c2p [B, 3] and okp [B]; the readings c1,
+    c2, vu, vl [B, k, 3], valid [B, k].  Each row runs the numpy path's sequence: per pair of
+    periods two trapezoid updates (o and the contacts), then R from the Magnus step on the
+    pair's three nodes where all are valid; an odd last period its own quadrature on the last
+    three nodes.
+    """
+    B, k = valid.shape
+    Rb = np.empty((3, 3))
+    Rt = np.empty((3, 3))
+    E = np.empty((3, 3))
+    ws, we = np.empty(3), np.empty(3)
+    w0, w1, w2 = np.empty(3), np.empty(3), np.empty(3)
+    ca, cb = np.empty(3), np.empty(3)
+    for b in range(B):
+        j = 0
+        while j < k:
+            for i in range(3):
+                for m in range(3):
+                    Rb[i, m] = R[b, i, m]
+            ok0 = okp[b]
+            if j + 1 < k:
+                for i in range(3):
+                    ca[i], cb[i] = c1p[b, i], c2p[b, i]
+                for jj in range(j, j + 2):
+                    okp[b] = _update_row(R[b], o[b], c1p[b], c2p[b], okp[b], c1[b, jj],
+                                         c2[b, jj], valid[b, jj], vu[b, jj], vl[b, jj], h, ws,
+                                         we, E, Rt)
+                if ok0 and valid[b, j] and valid[b, j + 1]:
+                    _omega_row(ca, cb, vu[b, j], vl[b, j], True, w0)
+                    _omega_row(c1[b, j], c2[b, j], vu[b, j], vl[b, j], True, w1)
+                    _omega_row(c1[b, j + 1], c2[b, j + 1], vu[b, j + 1], vl[b, j + 1], True, w2)
+                    H = 2.0 * h
+                    c0 = w0[1] * w2[2] - w0[2] * w2[1]
+                    c1_ = w0[2] * w2[0] - w0[0] * w2[2]
+                    c2_ = w0[0] * w2[1] - w0[1] * w2[0]
+                    f, g = H / 6.0, H * H / 12.0
+                    _rotate_row(f * ((w0[0] + 4.0 * w1[0]) + w2[0]) - g * c0,
+                                f * ((w0[1] + 4.0 * w1[1]) + w2[1]) - g * c1_,
+                                f * ((w0[2] + 4.0 * w1[2]) + w2[2]) - g * c2_, Rb, R[b], E)
+                j += 2
+            else:  # an odd last period: its own quadrature on the last three nodes
+                okp[b] = _update_row(R[b], o[b], c1p[b], c2p[b], okp[b], c1[b, j], c2[b, j],
+                                     valid[b, j], vu[b, j], vl[b, j], h, ws, we, E, Rt)
+                if j >= 2 and ok0 and valid[b, j - 2] and valid[b, j - 1] and valid[b, j]:
+                    _omega_row(c1[b, j - 2], c2[b, j - 2], vu[b, j - 2], vl[b, j - 2], True, w0)
+                    _omega_row(c1[b, j - 1], c2[b, j - 1], vu[b, j - 1], vl[b, j - 1], True, w1)
+                    _omega_row(c1[b, j], c2[b, j], vu[b, j], vl[b, j], True, w2)
+                    c0 = w1[1] * w2[2] - w1[2] * w2[1]
+                    c1_ = w1[2] * w2[0] - w1[0] * w2[2]
+                    c2_ = w1[0] * w2[1] - w1[1] * w2[0]
+                    f, g = h / 12.0, h * h / 12.0
+                    _rotate_row(f * ((-w0[0] + 8.0 * w1[0]) + 5.0 * w2[0]) - g * c0,
+                                f * ((-w0[1] + 8.0 * w1[1]) + 5.0 * w2[1]) - g * c1_,
+                                f * ((-w0[2] + 8.0 * w1[2]) + 5.0 * w2[2]) - g * c2_, Rb, R[b], E)
+                j += 1
