@@ -6,10 +6,13 @@ Run:  PYTHONPATH=. .venv/bin/python benchmarks/fallback_counts.py [--sets mixed 
 A PlateRoll vector env (sensing, default truth, auto-reset) per object set, seeded random
 actions in [−1, 1]²; after two warm-up steps the counters of
 :data:`rollrl.kinematics.plates.KERNEL_COUNTS` are cleared and ``--steps`` steps run.  Prints
-per set: kernel calls and the rows they held; rows redone alone on the numpy path because a
-support solve was left to the generic one (``fallback_rows``, per million rows); calls handed
-back whole (the singularity rule); the wall seconds of those fallbacks against the seconds in
-the kernel wrapper (``Plates._compiled_cf4``) and in the whole stepping; and, for the support
+per set: the compiled physics calls (``Plates.controlled_period``) and those handed back to the
+numpy path (a row needing the generic solve or breaking the singularity rule at a stage; that
+path then runs the per-trial kernel below); per-trial kernel calls and the rows they held; rows
+redone alone on the numpy path because a support solve was left to the generic one
+(``fallback_rows``, per million rows); calls handed back whole (the singularity rule); the
+wall seconds of those fallbacks against the seconds in the kernel wrapper
+(``Plates._compiled_cf4``) and in the whole stepping; and, for the support
 queries outside the kernel (``ShapeBatch.support_point``: contacts, resets), the rows that took
 the generic solve (``ShapeBatch._generic``) and their time.  One thread.
 """
@@ -78,7 +81,9 @@ def main(argv: list[str] | None = None) -> None:
         total = time.perf_counter() - t0
         c = plates.KERNEL_COUNTS
         rows = max(c["rows"], 1)
-        print(f"{name}, {args.envs} sub-envs, {args.steps} steps ({total:.1f} s): kernel calls "
+        print(f"{name}, {args.envs} sub-envs, {args.steps} steps ({total:.1f} s): compiled "
+              f"physics calls {c['period_calls']:,}, handed back {c['period_handed_back']}; "
+              f"per-trial kernel calls "
               f"{c['calls']:,}, rows {c['rows']:,}; rows redone alone on the numpy path "
               f"{c['fallback_rows']} ({1e6 * c['fallback_rows'] / rows:.1f} per million rows); "
               f"calls handed back whole {c['whole_calls']}; fallback time {c['fallback_s']:.3f} s "

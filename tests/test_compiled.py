@@ -292,17 +292,19 @@ def test_env_rollout_matches_numpy_on_every_physics_path(monkeypatch, kwargs):
 
     from rollrl.kinematics.plates import Plates
 
-    kernel = Plates._compiled_cf4
     served = []
 
-    def spy(self, *args):
-        res = kernel(self, *args)
-        served.append(res is not None)
-        return res
+    def spying(kernel):
+        def spy(self, *args):
+            res = kernel(self, *args)
+            served.append(res is not None)
+            return res
+        return spy
 
-    monkeypatch.setattr(Plates, "_compiled_cf4", spy)
+    for name in ("_compiled_cf4", "controlled_period"):
+        monkeypatch.setattr(Plates, name, spying(getattr(Plates, name)))
     obs, x = rollout()
-    assert sum(served) >= 20  # the compiled step served the physics calls
+    assert sum(served) >= 20  # the compiled steps served the physics calls
     monkeypatch.setattr(compiled, "ENABLED", False)
     obs_ref, x_ref = rollout()
     np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
@@ -561,3 +563,186 @@ def test_a_surface_subclass_that_redefines_its_body_has_no_shape_batch_form():
     assert ShapeBatch.of_surface(Ellipsoid((0.035, 0.03, 0.022)), 4) is not None
     assert ShapeBatch.of_surface(Flattened((0.035, 0.03, 0.022)), 4) is None
     assert ShapeBatch.of_surface(Named(star.coefficients), 4) is not None
+
+
+# -- the whole control step compiled: the physics call, the batched readings, the pose ----------
+def _headline_rollout(steps: int, B: int, **kwargs):
+    """``steps`` seeded random steps of the headline config's env (configs/plateroll.yaml).
+
+    Returns (observations, rewards, terminations, states, singular flags), one row per step.
+    """
+    from rollrl.training.config import load_config
+
+    env_kwargs = {**load_config("configs/plateroll.yaml", check_env=False).env.kwargs, **kwargs}
+    venv = make_vec_env("rollrl/PlateRoll-v0", B, seed=11, **env_kwargs)
+    obs, rew, done, xs, flags = [venv.reset()], [], [], [], []
+    rng = np.random.default_rng(12)
+    for _ in range(steps):
+        o, r, d, _ = venv.step(rng.uniform(-1, 1, (B, 2)).astype(np.float32))
+        obs.append(o)
+        rew.append(r)
+        done.append(d)
+        xs.append(venv.core.physics.state())
+        flags.append(venv.last_infos["singular"])  # before the auto-reset
+    return tuple(np.array(a) for a in (obs, rew, done, xs, flags))
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"singular_ratio": 0.6, "max_steps": 15}])
+def test_headline_env_rollout_matches_numpy_over_many_steps(monkeypatch, kwargs):
+    """60 steps of the headline env on the compiled control step against the numpy path.
+
+    The default, and a singularity threshold of 0.6 with 15-step episodes, so that episodes end
+    by the rule and reset within the run: the kernel hands such calls back to the numpy path
+    (a stage breaking the rule) or holds rows itself (at the end of a call); both are counted.
+    Tolerances: a round-off difference of the paths (a few ε per support point, ~10⁻¹⁶ m·rad)
+    grows about 3× over 25 steps here (docs/performance.md, the ``--perturb`` run), so over 60
+    steps of 10 physics calls it stays below 600 · 4 ε · 3 ≈ 1e-12; the observations amplify a
+    state difference by ≤ 10⁴ (the refit) and are float32, hence rtol 1e-5 (a missed or extra
+    support query shows as the solve's 1e-7 rad, a wrong factor as more).
+    """
+    from rollrl.kinematics import plates
+
+    plates.KERNEL_COUNTS.clear()
+    ours = _headline_rollout(60, 12, **kwargs)
+    counts = dict(plates.KERNEL_COUNTS)
+    assert counts["period_calls"] == 600  # every physics call went to the compiled step
+    if kwargs:
+        assert ours[4].any() and ours[2].sum() > 24  # rule-ended and reset episodes
+        assert counts.get("period_handed_back", 0) > 0
+    monkeypatch.setattr(compiled, "ENABLED", False)
+    ref = _headline_rollout(60, 12, **kwargs)
+    obs, rew, done, x, flag = ours
+    np.testing.assert_array_equal(flag, ref[4])
+    np.testing.assert_array_equal(done, ref[2])
+    np.testing.assert_allclose(x, ref[3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(obs, ref[0], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(rew, ref[1], rtol=0, atol=1e-6)
+
+
+def test_seeded_headline_rollouts_are_identical():
+    """The same seed gives the same rollout, bit for bit, on the compiled control step."""
+    a, b = _headline_rollout(12, 8), _headline_rollout(12, 8)
+    for u, v in zip(a, b, strict=True):
+        np.testing.assert_array_equal(u, v)
+
+
+def test_controlled_period_holds_a_row_at_the_end_like_numpy(monkeypatch):
+    """A row whose contact axis ends within the threshold is held by the kernel itself.
+
+    One physics call of a batch with a threshold just above one row's final d_z/|d| (and
+    below every stage's, which the model's own check sees at min_gap_ratio): the kernel flags
+    and holds that row and queries the held contacts, as the numpy path; equal to it.
+    """
+    from rollrl.envs.objects import object_set as sets
+    from rollrl.envs.physics import AnalyticPhysics
+    from rollrl.geometry.so3 import matrix_to_quat, random_rotations
+
+    objs = sets("wide", "train").objects
+    rng = np.random.default_rng(3)
+    B = 10
+    q = matrix_to_quat(random_rotations(B, rng))
+    u = rng.uniform(-0.1, 0.1, (B, 2))
+
+    def physics(ratio):
+        p = AnalyticPhysics(B, objs, singular_ratio=ratio)
+        p.reset(np.arange(B), q, np.zeros((B, 2)), np.arange(B) % len(objs))
+        return p
+
+    probe = physics(0.05)
+    probe.step(u, 0.015)
+    c_top, c_bot = probe.contacts()
+    d = c_top - c_bot
+    ratio_end = d[:, 2] / np.linalg.norm(d, axis=1)
+    row = int(np.argmin(np.where(probe.singular(), np.inf, ratio_end)))
+    threshold = float(ratio_end[row]) * (1 + 1e-9)
+    assert threshold > 0.05
+    from rollrl.kinematics import plates
+
+    out = []
+    for enabled in (True, False):
+        monkeypatch.setattr(compiled, "ENABLED", enabled)
+        p = physics(0.05)
+        p.singular_ratio = threshold  # the hold's threshold; the stages keep 0.05
+        plates.KERNEL_COUNTS.clear()
+        p.step(u, 0.015)
+        if enabled:  # the kernel made the call and held the row itself
+            assert plates.KERNEL_COUNTS["period_calls"] == 1
+            assert not plates.KERNEL_COUNTS["period_handed_back"]
+        out.append((p.state(), *p.contacts(), p.singular(), p.last_substeps))
+    monkeypatch.setattr(compiled, "ENABLED", True)
+    (x, ct, cb, flag, steps), ref = out
+    assert flag[row] and flag.sum() == ref[3].sum()
+    np.testing.assert_array_equal(flag, ref[3])
+    np.testing.assert_array_equal(steps, ref[4])
+    np.testing.assert_allclose(x, ref[0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(ct, ref[1], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(cb, ref[2], rtol=0, atol=1e-14)
+
+
+def test_batched_readings_draw_and_locate_as_successive_readings():
+    """The k readings of a step in one sensor call equal k single readings, bit for bit.
+
+    Per-reading noise streams (reading j takes the j-th pair of draws), the sensor model and
+    the contact location are element-wise, so the batched call must give exactly the same
+    numbers.
+    """
+    from rollrl.envs.sensing_estimate import SensingConfig, SensingEstimate
+    from rollrl.sensing.ft_sensor import NANO17
+
+    B, k = 9, 10
+    rng = np.random.default_rng(2)
+    c_top = rng.normal(0, 0.01, (B, k, 3)) + np.array([0, 0, 0.05])
+    c_bot = rng.normal(0, 0.01, (B, k, 3)) * [1, 1, 0]
+    s = c_top + rng.normal(0, 0.002, (B, k, 3)) * [1, 1, 0]
+    F = 5.0 * (c_top - c_bot) / (c_top - c_bot)[..., 2:3]
+    F[3, 4] = 0.0  # a reading without contact
+    M = np.cross(c_top - s, F)
+    key, counter = rng.integers(0, 2**62, B).astype(np.uint64), np.arange(B, dtype=np.uint64)
+    single = SensingEstimate(B, SensingConfig(), NANO17)
+    single.begin_step(key, counter)
+    ests = [single._locate(F[:, j], M[:, j], s[:, j]) for j in range(k)]
+    batched = SensingEstimate(B, SensingConfig(), NANO17)
+    batched.begin_step(key, counter)
+    est = batched._locate(F, M, s)
+    assert batched.noise.call == single.noise.call == 2 * k
+    for name in ("upper", "lower", "valid", "force_norm"):
+        np.testing.assert_array_equal(getattr(est, name),
+                                      np.stack([getattr(e, name) for e in ests], axis=1))
+    assert not est.valid[3, 4] and est.valid.sum() == B * k - 1
+
+
+@pytest.mark.parametrize("k", [1, 2, 7, 10])
+def test_pose_readings_kernel_matches_numpy(monkeypatch, k):
+    """``PoseIntegrator.update_readings`` compiled against numpy, readings without contact too.
+
+    5 steps of k readings (each a trapezoid update and, per pair, a Magnus step): R entries
+    are O(1) and each update adds a few ε of rounding, so ≤ 5·k·16 ε apart; o (≤ 0.1 m) the
+    same relative to its size; the held contacts and flags are copies, so equal.
+    """
+    from rollrl.sensing.pose import PoseIntegrator
+
+    B = 40
+    out = []
+    for enabled in (True, False):
+        monkeypatch.setattr(compiled, "ENABLED", enabled)
+        rng = np.random.default_rng(k)
+        p = PoseIntegrator(B)
+        p.reset(rng.random(B) < 0.9, np.tile([0.0, 0.0, 0.05], (B, 1)), np.zeros((B, 3)))
+        for _ in range(5):
+            up = rng.normal(0, 0.01, (B, k, 3)) + np.array([0, 0, 0.05])
+            lo = rng.normal(0, 0.01, (B, k, 3))
+            valid = rng.random((B, k)) < 0.85
+            up[~valid], lo[~valid] = np.nan, np.nan
+            vu = rng.normal(0, 0.1, (B, k, 3))
+            vu[:, :, :2] = vu[:, :1, :2]  # one plate velocity per step
+            p.update_readings(up, lo, valid, vu, np.zeros_like(vu), 0.015)
+        out.append((p.R, p.o, p._c1, p._c2, p._ok))
+    monkeypatch.setattr(compiled, "ENABLED", True)
+    (R, o, c1, c2, ok), ref = out
+    bound = 5 * k * 16 * EPS
+    np.testing.assert_allclose(R, ref[0], rtol=0, atol=bound)
+    np.testing.assert_allclose(o, ref[1], rtol=0, atol=bound * 0.1)
+    np.testing.assert_array_equal(c1, ref[2])
+    np.testing.assert_array_equal(c2, ref[3])
+    np.testing.assert_array_equal(ok, ref[4])
+    assert not np.allclose(R, np.eye(3))  # the pose moved

@@ -335,7 +335,10 @@ class AnalyticPhysics:
         :meth:`~rollrl.kinematics.base.DriftlessSystem.step_controlled`, one batched doubling
         trial per round over the envs not yet at dt (each round costs about as much whatever
         its number of envs, so the a-priori envs join the rounds rather than add their own),
-        with the singularity rule's checks and the support-solve warm starts of the rows.
+        with the singularity rule's checks and the support-solve warm starts of the rows.  On a
+        ShapeBatch with the compiled kernels the whole call is one kernel call
+        (:meth:`~rollrl.kinematics.plates.Plates.controlled_period`, the same queries per row);
+        the numpy code below is the reference and takes the calls the kernel hands back.
         """
         B, tol = self.num_envs, self.step_tolerance
         x = self.x.copy()
@@ -347,6 +350,14 @@ class AnalyticPhysics:
         pri = live & (n_pri <= APRIORI_MAX_STEPS)
         if not np.array_equal(pri, live):
             pri[:] = False
+        h_max, h_min = dt / self.substeps, dt / self.max_substeps
+        res = self.system.controlled_period(self.x, u, dt, pri.any() or not live.any(), n_pri,
+                                            self._h_next, h_min, h_max, tol, self._flag,
+                                            self.singular_ratio)
+        if res is not None:  # the whole call compiled (Plates.controlled_period)
+            (self.x, self._c_top, self._c_bot, self.last_substeps, self.last_rounds, self._flag,
+             self._h_next) = res
+            return
         for j in range(int(n_pri[pri].max(initial=0))):
             rows = np.flatnonzero(pri & (n_pri > j) & ~self._flag)
             if not rows.size:
@@ -360,7 +371,6 @@ class AnalyticPhysics:
             prev[ok] = x[ok]
             x[ok] = x_new[~self._flag[rows]]
             steps[ok] += 1
-        h_max, h_min = dt / self.substeps, dt / self.max_substeps
         h = np.clip(self._h_next, h_min, h_max)
         t = np.zeros(B)
         active = np.flatnonzero(live & ~pri)

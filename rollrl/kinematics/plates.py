@@ -25,6 +25,7 @@ p_top = (x, y, g) (3; g its height = the gap), the lower plate's offset p_bot = 
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import time
 from collections import Counter
@@ -56,6 +57,16 @@ KERNEL_METHODS = ("contacts", "rates", "velocity", "rotation", "vector_part", "r
 """The methods of a :class:`Plates` model that its compiled step computes in their stead: a
 model whose class redefines any of them steps on the numpy path (``doubling_error`` is called
 after the kernel where redefined, :meth:`Plates.doubling_step`)."""
+
+
+@functools.cache
+def _class_is_exact(cls: type) -> bool:
+    """Whether ``cls`` (a Plates class) redefines none of :data:`KERNEL_METHODS`.
+
+    Cached per class: a class's methods are fixed once it is defined (a method assigned to a
+    class after its first kernel call would not be seen).
+    """
+    return all(getattr(cls, m) is getattr(Plates, m) for m in KERNEL_METHODS)
 
 
 class Plates(DriftlessSystem):
@@ -206,9 +217,10 @@ class Plates(DriftlessSystem):
 
         True where its class redefines none of :data:`KERNEL_METHODS`; a subclass with its own
         ``rates`` (another contact law, say) steps on the numpy path, which calls them.
+        Answered once per class (:func:`_class_is_exact`; the lookups were ~1.6 % of a
+        planner's time, asked at every kernel call).
         """
-        cls = type(self)
-        return all(getattr(cls, m) is getattr(Plates, m) for m in KERNEL_METHODS)
+        return _class_is_exact(type(self))
 
     def _compiled_cf4(self, x, u, h, doubling: bool):
         """CF4 steps of every row in one compiled call (:func:`_plates_cf4`), or None.
@@ -306,6 +318,48 @@ class Plates(DriftlessSystem):
             res = self._compiled_cf4(x, u, h, False)
             x = super()._fixed_steps(x, u, h, 1) if res is None else res[0]
         return x
+
+    def controlled_period(self, x, u, dt: float, apriori: bool, n_pri, h_next, h_min: float,
+                          h_max: float, tolerance: float, flag, hold_ratio: float):
+        """The step-controlled physics call of the envs in one compiled call, or None.
+
+        :func:`_plates_period`: the whole of ``AnalyticPhysics._step_controlled`` (the a-priori
+        plain steps or the per-row doubling control, the contacts at the end and the
+        singularity rule's hold) for the rows of this model's own ShapeBatch, where the numpy
+        path makes one kernel call per trial round, one support query per contact and a few
+        dozen numpy calls of bookkeeping around them.  None (every slot restored) where the
+        kernel does not apply (as :meth:`_compiled_cf4`; also a surface that is not a
+        ShapeBatch) or a row needs the numpy path (a generic solve, a stage breaking the
+        singularity rule): the caller's numpy path then makes the call with the same queries.
+
+        Returns:
+            (x [B, 17], c_top, c_bot [B, 3], accepted steps [B], rounds, flag [B], h_next
+            [B]), fresh arrays; the arguments are the physics' (not written).
+        """
+        surface = self.surface
+        if not compiled.ENABLED or self.moving_lower or not isinstance(surface, ShapeBatch) \
+                or not self._kernel_is_exact():
+            return None
+        B = np.shape(x)[0]
+        x = np.array(x, dtype=np.float64, order="C")
+        u_in, u = u, np.empty((B, 2))
+        u[...] = u_in
+        n_pri = np.array(n_pri, dtype=np.int64)
+        h_next = np.array(h_next, dtype=np.float64)
+        flag = np.array(flag, dtype=np.bool_)
+        out, c_top, c_bot = np.empty_like(x), np.empty((B, 3)), np.empty((B, 3))
+        steps, status = np.zeros(B, dtype=np.int64), np.zeros(B, dtype=np.int8)
+        saved = surface.save_slots()
+        rounds = _plates_period(x, u, float(dt), bool(apriori), n_pri, h_next, float(h_min),
+                                float(h_max), float(tolerance), flag, self.min_gap_ratio,
+                                float(hold_ratio), *surface.kernel_support(), out, c_top, c_bot,
+                                steps, status)
+        KERNEL_COUNTS["period_calls"] += 1
+        if rounds < 0:
+            surface.restore_slots(saved)
+            KERNEL_COUNTS["period_handed_back"] += 1
+            return None
+        return out, c_top, c_bot, steps, int(rounds), flag, h_next
 
 
 class PlateBall(DriftlessSystem):
@@ -517,6 +571,64 @@ def _doubling_error(fine, coarse):
 
 
 @_njit
+def _row_scratch():
+    """The scratch tuple of :func:`_cf4_row`."""
+    return (np.empty((4, 3)), np.empty((6, 17)), np.empty((3, 3)), np.empty(11), np.empty(11),
+            np.empty(11), np.empty(17), np.empty(17))
+
+
+@_njit
+def _cf4_row(r, x, v0, v1, hr, doubling, ratio, batch, tol, max_iter, tab, work, scratch, rs,
+             out, coarse):
+    """CF4 step(s) of row r from its state x [17] under (v_x, v_y) (:func:`_plates_cf4`).
+
+    ``doubling``: two steps of hr/2 into out [17] and one of hr into coarse [17], with the
+    Richardson estimate; else one step of hr into out.  An ordinary call (not inlined): one per
+    row and trial, each running 4 or 11 inlined velocity evaluations, so both kernels share
+    one compiled copy of the solve.
+
+    Returns:
+        (code, ε): code 0, or 1 when a support solve is left to the generic one, 2 when a stage
+        breaks the singularity rule (out, coarse and the row's slots then partial); ε the
+        estimate (doubling and code 0 only, else 0).
+    """
+    buf, st, E, xi, fv, f0, query, mid = rs
+    n_eval = 11 if doubling else 4
+    half = 0.5 * hr
+    for i in range(17):
+        query[i] = x[i]
+    for e in range(n_eval):
+        code = _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
+                                scratch, buf, fv)
+        if code:  # the caller redoes this row on the numpy path
+            return code, 0.0
+        if doubling and e == 0:  # the full step's first stage, used after the half steps
+            for i in range(11):
+                f0[i] = fv[i]
+        # The stage(s) this velocity feeds, through one call site of the inlined stage:
+        # plain step: stage e from x; doubling: the first half step (e < 4, from x), the
+        # second (e < 8, from its start, mid), then the full step from x (at e = 7 its
+        # stage 0, with f0, after the second half step's last stage).
+        for c in range(2 if doubling and e == 7 else 1):
+            vel, base, target, hs = fv, x, out, hr
+            if not doubling:
+                j = e
+            elif e < 4:
+                j, hs, target = e, half, mid
+            elif e < 8 and c == 0:
+                j, hs, base = e - 4, half, mid
+            elif c == 1:
+                j, vel, target = 0, f0, coarse
+            else:
+                j, target = e - 7, coarse
+            _cf4_stage(j, hs, vel, base, st, E, xi, query, target)
+        if doubling and e == 3:  # the second half step starts from the first's end
+            for i in range(17):
+                query[i] = mid[i]
+    return 0, _doubling_error(out, coarse) if doubling else 0.0
+
+
+@_njit
 def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degree, grid_pts,
                 grid_uv, slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
                 max_iter, lk, mk, diag, sub, a, b, up, down, out, coarse, err, status):
@@ -540,51 +652,161 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     tab = (lk, mk, diag, sub, a, b, up, down)
     work = work_arrays(diag.shape[0] - 1)
     scratch = support_scratch()
-    buf = np.empty((4, 3))
-    st = np.empty((6, 17))
-    E = np.empty((3, 3))
-    xi = np.empty(11)
-    fv = np.empty(11)
-    f0 = np.empty(11)
-    query = np.empty(17)
-    mid = np.empty(17)
-    n_eval = 11 if doubling else 4
+    rs = _row_scratch()
     n_bad = 0
     for r in range(x.shape[0]):
-        v0, v1, hr = u[r, 0], u[r, 1], h[r]
-        half = 0.5 * hr
-        for i in range(17):
-            query[i] = x[r, i]
-        for e in range(n_eval):
-            code = _plates_velocity(r, query, v0, v1, ratio, batch, tol, max_iter, tab, work,
-                                    scratch, buf, fv)
-            if code:  # the caller redoes this row on the numpy path
-                status[r] = code
-                n_bad += 1
-                break
-            if doubling and e == 0:  # the full step's first stage, used after the half steps
-                for i in range(11):
-                    f0[i] = fv[i]
-            # The stage(s) this velocity feeds, through one call site of the inlined stage:
-            # plain step: stage e from x; doubling: the first half step (e < 4, from x), the
-            # second (e < 8, from its start, mid), then the full step from x (at e = 7 its
-            # stage 0, with f0, after the second half step's last stage).
-            for c in range(2 if doubling and e == 7 else 1):
-                vel, base, target, hs = fv, x[r], out[r], hr
-                if not doubling:
-                    j = e
-                elif e < 4:
-                    j, hs, target = e, half, mid
-                elif e < 8 and c == 0:
-                    j, hs, base = e - 4, half, mid
-                elif c == 1:
-                    j, vel, target = 0, f0, coarse[r]
-                else:
-                    j, target = e - 7, coarse[r]
-                _cf4_stage(j, hs, vel, base, st, E, xi, query, target)
-            if doubling and e == 3:  # the second half step starts from the first's end
-                for i in range(17):
-                    query[i] = mid[i]
-        if doubling and status[r] == 0:
-            err[r] = _doubling_error(out[r], coarse[r])
+        code, e = _cf4_row(r, x[r], u[r, 0], u[r, 1], h[r], doubling, ratio, batch, tol,
+                           max_iter, tab, work, scratch, rs, out[r], coarse[r])
+        if code:
+            status[r] = code
+            n_bad += 1
+        elif doubling:
+            err[r] = e
     return n_bad
+
+
+@_njit
+def _contacts_row(r, x, batch, tol, max_iter, tab, work, scratch, buf, c_top, c_bot):
+    """World contacts of row r's state x [17] into c_top, c_bot [3] (:meth:`Plates.contacts`).
+
+    The query of n = Rᵀe_z, then of −n; returns False when a solve is left to the generic one.
+    """
+    s_top, s_bot, n_unit, uv0 = buf[0], buf[1], buf[2], buf[3]
+    for side in range(2):
+        sign = 1.0 - 2.0 * side
+        s = s_top if side == 0 else s_bot
+        if support_row(r, sign * x[6], sign * x[7], sign * x[8], batch, tol, max_iter, tab,
+                       work, scratch, s, n_unit, uv0) >= 0:
+            return False
+    for i in range(3):
+        c_top[i] = x[9 + i] + (x[3 * i] * s_top[0] + x[3 * i + 1] * s_top[1]
+                               + x[3 * i + 2] * s_top[2])
+        c_bot[i] = x[9 + i] + (x[3 * i] * s_bot[0] + x[3 * i + 1] * s_bot[1]
+                               + x[3 * i + 2] * s_bot[2])
+    return True
+
+
+@_njit_inline
+def _finite_row(x):
+    """Whether every entry of x [n] is finite."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@_njit
+def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, flag, ratio,
+                   hold_ratio, assignment, closed, axes, sym, F, degree, grid_pts, grid_uv,
+                   slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
+                   max_iter, lk, mk, diag, sub, a, b, up, down, x_out, c_top, c_bot, steps,
+                   status):
+    """One step-controlled physics call of dt (``AnalyticPhysics._step_controlled``), row by row.
+
+    x [B, 17], u [B, 2]; ``apriori``: every live row takes its n_pri [B] plain CF4 steps of
+    dt/n_pri (the a-priori path, a batch-wide choice made by the caller), else each live row
+    runs the doubling control from its proposal h_next [B] (clipped to [h_min, h_max]; written
+    back) with the orientation ``tolerance`` per dt.  flag [B] (in/out): the rows held by the
+    singularity rule (not stepped; a non-finite result or a contact axis within
+    ``hold_ratio`` of the plates at the end flags a row, which then keeps its state before
+    its last accepted step).  Outputs: x_out [B, 17], the contacts at the end c_top, c_bot
+    [B, 3] (each row's queries of n, then −n, as :meth:`Plates.contacts`; again for every row
+    at the held states when a row was held, as the numpy path), steps [B] (accepted steps).
+    Each row makes the numpy path's support queries in its order (rows are independent: each
+    reads and writes its own slots).
+
+    Returns:
+        The batched doubling rounds (the most of any row; 0 on the a-priori path), or −1 when a
+        row needs the numpy path (status [B] 1: a solve left to the generic one, 2: a stage
+        breaking the singularity rule, whose numpy path bisects the rows): the caller then
+        restores the slots and makes the call on the numpy path (outputs and slots partial).
+    """
+    batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
+             slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
+    tab = (lk, mk, diag, sub, a, b, up, down)
+    work = work_arrays(diag.shape[0] - 1)
+    scratch = support_scratch()
+    rs = _row_scratch()
+    B = x.shape[0]
+    prev = np.empty((B, 17))
+    fine = np.empty(17)
+    coarse = np.empty(17)
+    fresh = np.zeros(B, dtype=np.bool_)
+    rounds = 0
+    for r in range(B):
+        for i in range(17):
+            x_out[r, i] = x[r, i]
+            prev[r, i] = x[r, i]
+        steps[r] = 0
+        if apriori:
+            if flag[r]:  # not stepped; its proposal clipped as the numpy path's
+                h_next[r] = min(max(h_next[r], h_min), h_max)
+                continue
+            hr = dt / n_pri[r]
+            for _ in range(n_pri[r]):
+                code, _e = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], hr, False, ratio, batch,
+                                    tol, max_iter, tab, work, scratch, rs, fine, fine)
+                if code:
+                    status[r] = code
+                    return -1
+                if not _finite_row(fine):
+                    flag[r] = True
+                    break
+                for i in range(17):
+                    prev[r, i] = x_out[r, i]
+                    x_out[r, i] = fine[i]
+                steps[r] += 1
+            continue
+        h = min(max(h_next[r], h_min), h_max)
+        t = 0.0
+        n_round = 0
+        while not flag[r] and t < dt:
+            n_round += 1
+            rest = dt - t
+            ha = min(h, rest)
+            if rest - ha < 1e-3 * ha:  # no sliver at the end
+                ha = rest
+            code, err = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], ha, True, ratio, batch, tol,
+                                 max_iter, tab, work, scratch, rs, fine, coarse)
+            if code:
+                status[r] = code
+                return -1
+            if not _finite_row(fine):
+                flag[r] = True
+            allowed = tolerance * ha / dt
+            ok = (err <= allowed or ha <= h_min * (1 + 1e-9)) and not flag[r]
+            if ok:
+                for i in range(17):
+                    prev[r, i] = x_out[r, i]
+                    x_out[r, i] = fine[i]
+                t += ha
+                if dt - t <= 1e-12 * dt:
+                    t = dt
+                steps[r] += 1
+            # A step cut short by the end of dt keeps the earlier proposal (propose_step).
+            if not (ok and ha < h * (1 - 1e-12)):
+                ratio_e = allowed / max(err, 1e-300) if err > 0 else np.inf
+                h = max(ha * min(max(0.9 * ratio_e ** (1.0 / CF4_ORDER), 0.2), 4.0), h_min)
+        h_next[r] = h
+        rounds = max(rounds, n_round)
+    buf = rs[0]
+    for r in range(B):
+        if not _contacts_row(r, x_out[r], batch, tol, max_iter, tab, work, scratch, buf,
+                             c_top[r], c_bot[r]):
+            status[r] = 1
+            return -1
+        d0, d1, d2 = c_top[r, 0] - c_bot[r, 0], c_top[r, 1] - c_bot[r, 1], \
+            c_top[r, 2] - c_bot[r, 2]
+        if d2 < hold_ratio * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2):
+            fresh[r] = not flag[r]
+            flag[r] = True
+    if fresh.any():  # the held rows' contacts, queried for every row as the numpy path does
+        for r in range(B):
+            if fresh[r]:
+                for i in range(17):
+                    x_out[r, i] = prev[r, i]
+            if not _contacts_row(r, x_out[r], batch, tol, max_iter, tab, work, scratch, buf,
+                                 c_top[r], c_bot[r]):
+                status[r] = 1
+                return -1
+    return rounds
