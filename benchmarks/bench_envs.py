@@ -1,7 +1,7 @@
 """Env throughput: single envs, a Python loop over single envs, and the batched vector env.
 
 Run:  .venv/bin/python benchmarks/bench_envs.py [--seconds 2] [--json FILE] [--quick] [--general]
-      [--objects mixed|wide] [--baseline DIR]
+      [--objects mixed|wide] [--config configs/plateroll.yaml] [--baseline DIR]
 
 Rows (env-steps per second, random actions in [−1, 1]², auto-reset included):
 
@@ -28,7 +28,9 @@ PlateRoll's rate as a
 fraction of PlateBall's at the same batch, and the step time split into a fixed cost and a cost
 per sub-env by the line through the two PlateRoll step times, t(B) = t₀ + B·t₁.  Aims: PlateRoll
 ≥ 25 % of PlateBall at 1,024 sub-envs, t₀ ≤ 3 ms.  ``--objects`` picks PlateRoll's object set
-(``wide``: degree-6 harmonic bodies and aspect up to 4).
+(``wide``: degree-6 harmonic bodies and aspect up to 4); ``--config`` runs PlateRoll with a
+training config's env kwargs instead (e.g. the headline ``configs/plateroll.yaml``: the wide
+set, clock features, degree-0 fit), ``--objects`` then overriding its set only when given.
 
 Before/after in one run (``--general --baseline DIR``): DIR is a checkout of the code to compare
 against (e.g. ``git archive <commit> | tar -x -C DIR``); the general-bodies table is measured
@@ -120,19 +122,33 @@ CASES = {
 }
 
 
-def general_bodies(seconds: float, repeats: int, objects: str = "mixed",
-                   quiet: bool = False) -> dict:
+def _plateroll_kwargs(objects: str | None, config: str | None) -> dict:
+    """PlateRoll's kwargs of the general-bodies table: a config's env kwargs, or the set."""
+    kwargs = {"object_set": "mixed"}
+    if config:
+        from rollrl.training.config import load_config
+
+        kwargs = dict(load_config(config, check_env=False).env.kwargs)
+    if objects:
+        kwargs["object_set"] = objects
+    return kwargs
+
+
+def general_bodies(seconds: float, repeats: int, objects: str | None = None,
+                   quiet: bool = False, config: str | None = None) -> dict:
     """PlateRoll (sensing) against PlateBall at 128 and 1,024 sub-envs, and t₀, t₁ of PlateRoll.
 
     The four configurations are timed in turn, one window each per round, best of ``repeats``
     rounds: on a shared machine a change of load then hits all four alike.
     """
     sizes = (128, 1024)
+    roll_kwargs = _plateroll_kwargs(objects, config)
+    objects = roll_kwargs["object_set"] if config is None else f"{config}: {roll_kwargs}"
     cases = [(env_id, n) for env_id in ("rollrl/PlateBall-v0", "rollrl/PlateRoll-v0")
              for n in sizes]
     steppers = {}
     for env_id, n in cases:
-        kw = {"object_set": objects} if env_id == "rollrl/PlateRoll-v0" else {}
+        kw = roll_kwargs if env_id == "rollrl/PlateRoll-v0" else {}
         venv = make_vec_env(env_id, n, seed=0, **kw)
         venv.reset()
         rng = np.random.default_rng(0)
@@ -182,7 +198,8 @@ def general_bodies(seconds: float, repeats: int, objects: str = "mixed",
     return out
 
 
-def before_after(baseline: str, seconds: float, repeats: int, objects: str) -> dict:
+def before_after(baseline: str, seconds: float, repeats: int, objects: str | None,
+                 config: str | None = None) -> dict:
     """The general-bodies table of ``baseline``'s code and of this one, alternating (module doc)."""
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     codes = {"before": os.path.abspath(baseline), "after": here}
@@ -193,8 +210,9 @@ def before_after(baseline: str, seconds: float, repeats: int, objects: str) -> d
                 out = os.path.join(tmp, f"{tag}.json")
                 subprocess.run(
                     [sys.executable, os.path.abspath(__file__), "--general", "--quiet",
-                     "--seconds", str(seconds), "--repeats", "1", "--objects", objects,
-                     "--json", out],
+                     "--seconds", str(seconds), "--repeats", "1", "--json", out,
+                     *(["--objects", objects] if objects else []),
+                     *(["--config", os.path.abspath(config)] if config else [])],
                     env={**os.environ, "PYTHONPATH": path}, check=True,
                 )
                 with open(out) as fh:
@@ -208,8 +226,8 @@ def before_after(baseline: str, seconds: float, repeats: int, objects: str) -> d
         best[tag] = {"plateroll_sensing": roll, "plateball": ball, "step_ms": step,
                      "fixed_ms": step["128"] - 128 * per_env, "per_env_us": 1e3 * per_env}
     b, a = best["before"], best["after"]
-    print(f"PlateRoll (sensing) on the {objects!r} set, env-steps/s (best of {repeats} "
-          f"alternating rounds); before = {codes['before']}")
+    print(f"PlateRoll (sensing) on {runs['after'][0]['objects']!r}, env-steps/s (best of "
+          f"{repeats} alternating rounds); before = {codes['before']}")
     header = f"{'':<22}{'before':>12}{'after':>12}{'after/before':>14}"
     print(header)
     print("-" * len(header))
@@ -236,20 +254,24 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short windows (smoke test)")
     parser.add_argument("--general", action="store_true",
                         help="only the general-bodies table (PlateRoll vs PlateBall, fixed cost)")
-    parser.add_argument("--objects", default="mixed", help="PlateRoll's object set (--general)")
+    parser.add_argument("--objects", default=None,
+                        help="PlateRoll's object set (--general; default mixed)")
+    parser.add_argument("--config", help="--general: PlateRoll with a training config's env kwargs")
     parser.add_argument("--baseline", help="with --general: a checkout to compare against")
     parser.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     seconds, repeats = (0.3, 1) if args.quick else (args.seconds, args.repeats)
     results = {}
     if args.general and args.baseline:
-        results["before_after"] = before_after(args.baseline, seconds, repeats, args.objects)
+        results["before_after"] = before_after(args.baseline, seconds, repeats, args.objects,
+                                               args.config)
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(results, fh, indent=2)
         return
     if args.general:
-        results["general"] = general_bodies(seconds, repeats, args.objects, args.quiet)
+        results["general"] = general_bodies(seconds, repeats, args.objects, args.quiet,
+                                            args.config)
         if not args.quiet:
             print("env-steps/s, one thread; best of", repeats, "windows of", seconds, "s")
         if args.json:

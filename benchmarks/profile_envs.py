@@ -1,10 +1,13 @@
 """cProfile of the batched PlateRoll step: where a vector step's time goes.
 
 Run:  .venv/bin/python benchmarks/profile_envs.py [--envs 128] [--steps 30] [--top 25]
+      [--objects mixed] [--config configs/plateroll.yaml]
       ROLLRL_COMPILED=0 .venv/bin/python benchmarks/profile_envs.py   # the numpy reference path
 
 Profiles ``make_vec_env("rollrl/PlateRoll-v0", N)`` (sensing observations, ``mixed`` set, random
-actions in [−1, 1]²) after three warm-up steps, one thread (BLAS pinned).  Prints the step time
+actions in [−1, 1]²; with ``--config`` the env kwargs of a training config, e.g. the headline's
+wide set, clock features and degree-0 fit, ``--objects`` then overriding its set only when
+given) after three warm-up steps, one thread (BLAS pinned).  Prints the step time
 with and without the profiler, the Python-level function calls per step, the share of the step
 spent under a few entry points (cumulative), and the top entries by cumulative and by own time.
 """
@@ -43,10 +46,18 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=128, help="sub-envs")
     parser.add_argument("--steps", type=int, default=30, help="profiled vector steps")
     parser.add_argument("--top", type=int, default=25, help="entries per table")
-    parser.add_argument("--objects", default="mixed", help="object_set (mixed, wide, ...)")
+    parser.add_argument("--objects", default=None, help="object_set (mixed, wide, ...)")
+    parser.add_argument("--config", help="a training config whose env kwargs to use")
     args = parser.parse_args()
     n = args.envs
-    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0, object_set=args.objects)
+    kwargs = {"object_set": "mixed"}
+    if args.config:
+        from rollrl.training.config import load_config
+
+        kwargs = dict(load_config(args.config, check_env=False).env.kwargs)
+    if args.objects:
+        kwargs["object_set"] = args.objects
+    venv = make_vec_env("rollrl/PlateRoll-v0", n, seed=0, **kwargs)
     venv.reset()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (3 + 2 * args.steps, n, 2)).astype(np.float32)
@@ -63,7 +74,7 @@ def main() -> None:
     prof.disable()
     stats = pstats.Stats(prof)
     total = stats.total_tt
-    print(f"PlateRoll (sensing), {n} sub-envs, object_set {args.objects!r}, "
+    print(f"PlateRoll (sensing), {n} sub-envs, env kwargs {kwargs}, "
           f"compiled kernels: {compiled.ENABLED}")
     print(f"step: {1e3 * plain:.2f} ms ({1e3 * total / args.steps:.2f} ms under the profiler); "
           f"{stats.total_calls / args.steps:,.0f} Python-level calls per step")
