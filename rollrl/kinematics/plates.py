@@ -35,7 +35,14 @@ import numpy as np
 from rollrl._validation import positive
 from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry import compiled
-from rollrl.geometry.compiled import _njit, _njit_inline, support_row, support_scratch, work_arrays
+from rollrl.geometry.compiled import (
+    _njit,
+    _njit_inline,
+    batch_support,
+    support_row,
+    support_scratch,
+    work_arrays,
+)
 from rollrl.geometry.so3 import cross, quat_to_matrix
 from rollrl.geometry.support import ShapeBatch
 from rollrl.geometry.surface import Surface
@@ -577,15 +584,16 @@ def _row_scratch():
             np.empty(11), np.empty(17), np.empty(17))
 
 
-@_njit
+@_njit_inline
 def _cf4_row(r, x, v0, v1, hr, doubling, ratio, batch, tol, max_iter, tab, work, scratch, rs,
              out, coarse):
     """CF4 step(s) of row r from its state x [17] under (v_x, v_y) (:func:`_plates_cf4`).
 
     ``doubling``: two steps of hr/2 into out [17] and one of hr into coarse [17], with the
-    Richardson estimate; else one step of hr into out.  An ordinary call (not inlined): one per
-    row and trial, each running 4 or 11 inlined velocity evaluations, so both kernels share
-    one compiled copy of the solve.
+    Richardson estimate; else one step of hr into out.  Inlined into both kernels: as an
+    ordinary call (one per row and trial, passing some 60 arrays) the physics call was 3–8 %
+    slower (alternating runs of 128 and 1,024 rows, docs/performance.md), which every env step
+    pays, against the solve compiled once more per fresh clone.
 
     Returns:
         (code, ε): code 0, or 1 when a support solve is left to the generic one, 2 when a stage
@@ -665,24 +673,36 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     return n_bad
 
 
-@_njit
-def _contacts_row(r, x, batch, tol, max_iter, tab, work, scratch, buf, c_top, c_bot):
-    """World contacts of row r's state x [17] into c_top, c_bot [3] (:meth:`Plates.contacts`).
+@_njit_inline
+def _contacts_all(x, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit, bad_rows, bad_uv,
+                  bad_slot, c_top, c_bot):
+    """World contacts of every row's state x [B, 17] into c_top, c_bot [B, 3].
 
-    The query of n = Rᵀe_z, then of −n; returns False when a solve is left to the generic one.
+    :meth:`Plates.contacts`: the support query of n = Rᵀe_z of every row, then of −n, each
+    one call of :func:`~rollrl.geometry.compiled.batch_support` (the signature its Python-level
+    callers compile, so the solve is not compiled once more here); dirs [B, 3] and the bad_*
+    arrays and n_unit are scratch.  Returns False when a solve is left to the generic one.
     """
-    s_top, s_bot, n_unit, uv0 = buf[0], buf[1], buf[2], buf[3]
+    (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s, slot_uv,
+     slot_ok, slot_xy, slot_inv, slot_pred) = batch
+    lk, mk, diag, sub, a, b, up, down = tab
     for side in range(2):
         sign = 1.0 - 2.0 * side
         s = s_top if side == 0 else s_bot
-        if support_row(r, sign * x[6], sign * x[7], sign * x[8], batch, tol, max_iter, tab,
-                       work, scratch, s, n_unit, uv0) >= 0:
+        for r in range(x.shape[0]):
+            for i in range(3):
+                dirs[r, i] = sign * x[r, 6 + i]
+        if batch_support(dirs, assignment, closed, axes, sym, F, degree, grid_pts, grid_uv,
+                         slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol,
+                         max_iter, lk, mk, diag, sub, a, b, up, down, s, n_unit,
+                         bad_rows, bad_uv, bad_slot):
             return False
-    for i in range(3):
-        c_top[i] = x[9 + i] + (x[3 * i] * s_top[0] + x[3 * i + 1] * s_top[1]
-                               + x[3 * i + 2] * s_top[2])
-        c_bot[i] = x[9 + i] + (x[3 * i] * s_bot[0] + x[3 * i + 1] * s_bot[1]
-                               + x[3 * i + 2] * s_bot[2])
+    for r in range(x.shape[0]):
+        for i in range(3):
+            c_top[r, i] = x[r, 9 + i] + (x[r, 3 * i] * s_top[r, 0] + x[r, 3 * i + 1]
+                                         * s_top[r, 1] + x[r, 3 * i + 2] * s_top[r, 2])
+            c_bot[r, i] = x[r, 9 + i] + (x[r, 3 * i] * s_bot[r, 0] + x[r, 3 * i + 1]
+                                         * s_bot[r, 1] + x[r, 3 * i + 2] * s_bot[r, 2])
     return True
 
 
@@ -738,63 +758,68 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
             x_out[r, i] = x[r, i]
             prev[r, i] = x[r, i]
         steps[r] = 0
-        if apriori:
-            if flag[r]:  # not stepped; its proposal clipped as the numpy path's
-                h_next[r] = min(max(h_next[r], h_min), h_max)
-                continue
-            hr = dt / n_pri[r]
-            for _ in range(n_pri[r]):
-                code, _e = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], hr, False, ratio, batch,
-                                    tol, max_iter, tab, work, scratch, rs, fine, fine)
-                if code:
-                    status[r] = code
-                    return -1
-                if not _finite_row(fine):
-                    flag[r] = True
-                    break
-                for i in range(17):
-                    prev[r, i] = x_out[r, i]
-                    x_out[r, i] = fine[i]
-                steps[r] += 1
-            continue
         h = min(max(h_next[r], h_min), h_max)
+        if flag[r]:  # not stepped; its proposal clipped as the numpy path's
+            h_next[r] = h
+            continue
+        # One loop and one call site of the inlined CF4 row for both paths (each call site
+        # compiles the whole solve again): the a-priori path's n_pri plain steps of dt/n_pri,
+        # or the doubling control's trials until the row reaches dt.
         t = 0.0
         n_round = 0
-        while not flag[r] and t < dt:
-            n_round += 1
-            rest = dt - t
-            ha = min(h, rest)
-            if rest - ha < 1e-3 * ha:  # no sliver at the end
-                ha = rest
-            code, err = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], ha, True, ratio, batch, tol,
-                                 max_iter, tab, work, scratch, rs, fine, coarse)
+        j = 0
+        while True:
+            if apriori:
+                if j >= n_pri[r]:
+                    break
+                ha = dt / n_pri[r]
+            else:
+                if flag[r] or not t < dt:
+                    break
+                n_round += 1
+                rest = dt - t
+                ha = min(h, rest)
+                if rest - ha < 1e-3 * ha:  # no sliver at the end
+                    ha = rest
+            code, err = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], ha, not apriori, ratio, batch,
+                                 tol, max_iter, tab, work, scratch, rs, fine, coarse)
             if code:
                 status[r] = code
                 return -1
             if not _finite_row(fine):
                 flag[r] = True
-            allowed = tolerance * ha / dt
-            ok = (err <= allowed or ha <= h_min * (1 + 1e-9)) and not flag[r]
+            if apriori:  # unchecked: every plain step is accepted
+                if flag[r]:
+                    break
+                ok = True
+                j += 1
+            else:
+                allowed = tolerance * ha / dt
+                ok = (err <= allowed or ha <= h_min * (1 + 1e-9)) and not flag[r]
             if ok:
                 for i in range(17):
                     prev[r, i] = x_out[r, i]
                     x_out[r, i] = fine[i]
-                t += ha
-                if dt - t <= 1e-12 * dt:
-                    t = dt
                 steps[r] += 1
+                if not apriori:
+                    t += ha
+                    if dt - t <= 1e-12 * dt:
+                        t = dt
             # A step cut short by the end of dt keeps the earlier proposal (propose_step).
-            if not (ok and ha < h * (1 - 1e-12)):
+            if not apriori and not (ok and ha < h * (1 - 1e-12)):
                 ratio_e = allowed / max(err, 1e-300) if err > 0 else np.inf
                 h = max(ha * min(max(0.9 * ratio_e ** (1.0 / CF4_ORDER), 0.2), 4.0), h_min)
-        h_next[r] = h
-        rounds = max(rounds, n_round)
-    buf = rs[0]
+        if not apriori:  # the a-priori rows keep their proposal
+            h_next[r] = h
+            rounds = max(rounds, n_round)
+    dirs, s_top, s_bot, n_unit = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3)), \
+        np.empty((B, 3))
+    bad_rows, bad_slot, bad_uv = np.empty(B, np.int64), np.empty(B, np.int64), np.empty((B, 2))
+    if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
+                         bad_rows, bad_uv, bad_slot, c_top, c_bot):
+        status[0] = 1
+        return -1
     for r in range(B):
-        if not _contacts_row(r, x_out[r], batch, tol, max_iter, tab, work, scratch, buf,
-                             c_top[r], c_bot[r]):
-            status[r] = 1
-            return -1
         d0, d1, d2 = c_top[r, 0] - c_bot[r, 0], c_top[r, 1] - c_bot[r, 1], \
             c_top[r, 2] - c_bot[r, 2]
         if d2 < hold_ratio * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2):
@@ -805,8 +830,8 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
             if fresh[r]:
                 for i in range(17):
                     x_out[r, i] = prev[r, i]
-            if not _contacts_row(r, x_out[r], batch, tol, max_iter, tab, work, scratch, buf,
-                                 c_top[r], c_bot[r]):
-                status[r] = 1
-                return -1
+        if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
+                             bad_rows, bad_uv, bad_slot, c_top, c_bot):
+            status[0] = 1
+            return -1
     return rounds
