@@ -336,7 +336,7 @@ class Plates(DriftlessSystem):
         path makes one kernel call per trial round, one support query per contact and a few
         dozen numpy calls of bookkeeping around them.  None (every slot restored) where the
         kernel does not apply (as :meth:`_compiled_cf4`; also a surface that is not a
-        ShapeBatch) or a row needs the numpy path (a generic solve, a stage breaking the
+        ShapeBatch, or a redefined :meth:`doubling_error`) or a row needs the numpy path (a generic solve, a stage breaking the
         singularity rule): the caller's numpy path then makes the call with the same queries.
 
         Returns:
@@ -344,8 +344,11 @@ class Plates(DriftlessSystem):
             [B]), fresh arrays; the arguments are the physics' (not written).
         """
         surface = self.surface
+        # The kernel computes the base class's error estimate; a redefined one is the numpy
+        # path's to call (as in doubling_step).
         if not compiled.ENABLED or self.moving_lower or not isinstance(surface, ShapeBatch) \
-                or not self._kernel_is_exact():
+                or not self._kernel_is_exact() \
+                or type(self).doubling_error is not DriftlessSystem.doubling_error:
             return None
         B = np.shape(x)[0]
         x = np.array(x, dtype=np.float64, order="C")
