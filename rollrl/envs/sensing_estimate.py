@@ -309,9 +309,11 @@ class SensingEstimate:
                 t: np.ndarray) -> None:
         """Move the plates at v [B, 2] for one control step of dt, sensing k times.
 
-        k physics calls of h = dt/k, each followed by an F/T reading (:meth:`read`); the plate
-        velocity (v, ġ) of each period (ġ from the measured gap) is zero for a sub-env that the
-        singularity rule stopped, whose plate no longer moves.  Then :meth:`end_step`
+        k physics calls of h = dt/k, each followed by an F/T reading: the wrench and plate
+        position after each period are kept and read by the sensor all at once (:meth:`read`;
+        the readings do not feed back into the physics); the plate velocity (v, ġ) of each
+        period (ġ from the measured gap) is zero for a sub-env that the singularity rule
+        stopped, whose plate no longer moves.  Then :meth:`end_step`
         integrates the pose over the k readings and feeds the step's last one to the
         reconstruction and the coverage, refitting the rows whose step count t [B] (after this
         step) is a multiple of ``shape_every``.  key, counter [B]: the step's noise streams.

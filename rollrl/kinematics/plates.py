@@ -224,8 +224,8 @@ class Plates(DriftlessSystem):
 
         True where its class redefines none of :data:`KERNEL_METHODS`; a subclass with its own
         ``rates`` (another contact law, say) steps on the numpy path, which calls them.
-        Answered once per class (:func:`_class_is_exact`; the lookups were ~1.6 % of a
-        planner's time, asked at every kernel call).
+        Answered once per class (:func:`_class_is_exact`): it is asked at every kernel call,
+        and a planner makes thousands.
         """
         return _class_is_exact(type(self))
 
@@ -336,8 +336,9 @@ class Plates(DriftlessSystem):
         path makes one kernel call per trial round, one support query per contact and a few
         dozen numpy calls of bookkeeping around them.  None (every slot restored) where the
         kernel does not apply (as :meth:`_compiled_cf4`; also a surface that is not a
-        ShapeBatch, or a redefined :meth:`doubling_error`) or a row needs the numpy path (a generic solve, a stage breaking the
-        singularity rule): the caller's numpy path then makes the call with the same queries.
+        ShapeBatch, or a redefined :meth:`doubling_error`) or a row needs the numpy path (a
+        generic solve, a stage breaking the singularity rule): the caller's numpy path then
+        makes the call with the same queries.
 
         Returns:
             (x [B, 17], c_top, c_bot [B, 3], accepted steps [B], rounds, flag [B], h_next
@@ -741,8 +742,9 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
     Returns:
         The batched doubling rounds (the most of any row; 0 on the a-priori path), or −1 when a
         row needs the numpy path (status [B] 1: a solve left to the generic one, 2: a stage
-        breaking the singularity rule, whose numpy path bisects the rows): the caller then
-        restores the slots and makes the call on the numpy path (outputs and slots partial).
+        breaking the singularity rule, whose numpy path bisects the rows; a contact query left
+        to the generic one marks row 0): the caller then restores the slots and makes the call
+        on the numpy path (outputs and slots partial).
     """
     batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
              slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
