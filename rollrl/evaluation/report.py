@@ -209,6 +209,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("headline + friction limit 0.85 costing 10 (`plateroll_ratio_costly.yaml`; "
                   "50 episodes)",
                   ev.contender("ablations/plateroll-ratio-costly-seed0", e, deterministic=True)),
+        _full_row("world-frame shape + friction cost (`plateroll_world_friction.yaml`; "
+                  "50 episodes)",
+                  ev.contender("ablations/plateroll-world-friction-seed0", e,
+                               deterministic=True)),
     ])
 
 
@@ -330,6 +334,8 @@ _PLATEROLL_WIDE = (
      "`plateroll_friction_strong.yaml`", "2 M", {0: "ablations/plateroll-friction-strong-seed0"}),
     ("the headline + a friction limit of 0.85 whose end costs 10",
      "`plateroll_ratio_costly.yaml`", "2 M", {0: "ablations/plateroll-ratio-costly-seed0"}),
+    ("… + the degree-4 shape in the world frame + a friction cost (`friction: 20` from 0.7)",
+     "`plateroll_world_friction.yaml`", "2 M", {0: "ablations/plateroll-world-friction-seed0"}),
 )
 
 
