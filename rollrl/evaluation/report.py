@@ -321,7 +321,7 @@ _PLATEROLL_WIDE = (
     ("the headline + hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_hard.yaml`",
      "2 M", {0: "ablations/plateroll-hard-seed0"}),
     ("the headline fitted at degree 4, its size observed (`shape_observed_degree: 0`)",
-     "`plateroll_fit4.yaml`", "2 M", {0: "ablations/plateroll-fit4-seed0"}),
+     "`plateroll_fit4.yaml`", "2 M", {s: f"ablations/plateroll-fit4-seed{s}" for s in (0, 1)}),
     ("… + the degree-4 shape in the world frame (`world_shape`)", "`plateroll_world.yaml`",
      "2 M", {0: "ablations/plateroll-world-seed0"}),
     ("the headline resumed to 4 M steps", "`plateroll.yaml`, 4 M", "4 M",
