@@ -180,6 +180,28 @@ def _point_jet(f, N, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm
 
 
 @_njit_inline
+def rodrigues(w0, w1, w2, E):
+    """E [3, 3] = exp([w]×), Rodrigues' formula as :func:`~rollrl.geometry.so3.exp_so3`.
+
+    The same Taylor branch below θ = 1e-4 and the same order of terms (I + a W + b W², W² as a
+    matrix product), so the compiled steps agree with the numpy reference to round-off.
+    """
+    th2 = w0 * w0 + w1 * w1 + w2 * w2
+    th = math.sqrt(th2)
+    if th < 1e-4:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / (th * th)
+    W = ((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))
+    for i in range(3):
+        for j in range(3):
+            ww = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
+            E[i, j] = ((1.0 if i == j else 0.0) + a * W[i][j]) + b * ww
+
+
+@_njit_inline
 def _point_geometry(jet, frame, M, K, T):
     """Montana's quantities from a jet [6, 3] into frame [3, 3], M, K [2, 2], T [2].
 

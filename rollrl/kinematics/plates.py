@@ -39,6 +39,7 @@ from rollrl.geometry.compiled import (
     _njit,
     _njit_inline,
     batch_support,
+    rodrigues,
     support_row,
     support_scratch,
     work_arrays,
@@ -438,23 +439,9 @@ class PlateBall(DriftlessSystem):
 def _exp_retract(x, xi, out, E):
     """The group action ξ·x of one tangent [11] on one state [17] into out (E: [3, 3] scratch).
 
-    Rodrigues' formula as :func:`~rollrl.geometry.so3.exp_so3` (the same Taylor branch below
-    θ = 1e-4 and the same order of terms: I + a W + b W², W² as a matrix product).
+    The rotation is :func:`~rollrl.geometry.compiled.rodrigues`, as ``exp_so3`` to round-off.
     """
-    w0, w1, w2 = xi[0], xi[1], xi[2]
-    th2 = w0 * w0 + w1 * w1 + w2 * w2
-    th = math.sqrt(th2)
-    if th < 1e-4:
-        a = 1.0 - th2 / 6.0
-        b = 0.5 - th2 / 24.0
-    else:
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / (th * th)
-    W = ((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))
-    for i in range(3):
-        for j in range(3):
-            ww = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
-            E[i, j] = ((1.0 if i == j else 0.0) + a * W[i][j]) + b * ww
+    rodrigues(xi[0], xi[1], xi[2], E)
     for i in range(3):
         for j in range(3):
             out[3 * i + j] = E[i, 0] * x[j] + E[i, 1] * x[3 + j] + E[i, 2] * x[6 + j]

@@ -44,14 +44,12 @@ coordinates ρ = |p|, u = atan2(p_y, p_x), v = atan2(p_z, hypot(p_x, p_y)).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from rollrl._validation import as_array
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import compiled
-from rollrl.geometry.compiled import _njit, _njit_inline
+from rollrl.geometry.compiled import _njit, _njit_inline, rodrigues
 from rollrl.geometry.so3 import cross, exp_so3
 
 
@@ -267,19 +265,7 @@ def _omega_row(cu, cl, vu, vl, gap_rate, out):
 @_njit_inline
 def _rotate_row(w0, w1, w2, R_in, R_out, E):
     """R_out = exp([w]×) R_in for one rotation (Rodrigues as :func:`exp_so3`; E [3, 3] scratch)."""
-    th2 = w0 * w0 + w1 * w1 + w2 * w2
-    th = math.sqrt(th2)
-    if th < 1e-4:
-        a = 1.0 - th2 / 6.0
-        b = 0.5 - th2 / 24.0
-    else:
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / (th * th)
-    W = ((0.0, -w2, w1), (w2, 0.0, -w0), (-w1, w0, 0.0))
-    for i in range(3):
-        for j in range(3):
-            ww = W[i][0] * W[0][j] + W[i][1] * W[1][j] + W[i][2] * W[2][j]
-            E[i, j] = ((1.0 if i == j else 0.0) + a * W[i][j]) + b * ww
+    rodrigues(w0, w1, w2, E)
     for i in range(3):
         for j in range(3):
             R_out[i, j] = E[i, 0] * R_in[0, j] + E[i, 1] * R_in[1, j] + E[i, 2] * R_in[2, j]
