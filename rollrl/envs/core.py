@@ -575,8 +575,10 @@ class RollingCore:
         self._advance(v)
         self.travel += np.linalg.norm(v, axis=1) * task.dt
         self.last_action = a
-        if task.max_friction_ratio is not None:
+        ratio = None  # the friction ratio at the step's end, where a rule or the reward needs it
+        if task.max_friction_ratio is not None or rw.friction > 0:
             ratio = contact_axis_ratio(*self.physics.contacts(), strict=False)
+        if task.max_friction_ratio is not None:
             self.over_ratio |= (ratio > task.max_friction_ratio) & (ratio > ratio0)
         singular = self._stopped()
         self._errors()
@@ -597,8 +599,8 @@ class RollingCore:
         if rw.cost_to_go > 0:
             terms["reward_cost_to_go"] = rw.cost_to_go * (
                 self.prev_cost_to_go - self.cost_to_go) / task.length_scale
-        if rw.friction > 0:  # ρ at the step's end; a lost contact (inf) counts as 2
-            rho = np.minimum(contact_axis_ratio(*self.physics.contacts(), strict=False), 2.0)
+        if rw.friction > 0:  # a lost contact (ratio inf) counts as 2
+            rho = np.minimum(ratio, 2.0)
             terms["reward_friction"] = -rw.friction * np.maximum(
                 0.0, rho - task.soft_friction_ratio) ** 2
         reward = sum(terms.values())
