@@ -96,7 +96,22 @@ def _main(argv: list[str] | None) -> int:
     parser.add_argument("--video-episodes", type=int, default=1, metavar="N",
                         help="episodes per contender in --video (default 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="an env argument replacing the checkpoint's own for every "
+                             "contender (YAML value; repeatable), e.g. --env "
+                             "max_lift_change=0.03; the suite's task fields are refused")
     args = parser.parse_args(argv)
+    env = {}
+    for item in args.env:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            parser.error(f"--env {item!r}: expected KEY=VALUE, e.g. max_lift_change=0.03")
+        import yaml
+
+        try:
+            env[key] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            parser.error(f"--env {item!r}: the value is not YAML ({exc.problem})")
 
     from rollrl.errors import RollrlError
     from rollrl.evaluation import evaluate, markdown_table
@@ -118,6 +133,7 @@ def _main(argv: list[str] | None) -> int:
             objects=args.objects,
             video=args.video,
             video_episodes=args.video_episodes,
+            env=env,
         )
     except RollrlError as exc:
         print(f"eval.py: error: {exc}", file=sys.stderr)

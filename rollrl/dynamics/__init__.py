@@ -53,6 +53,7 @@ from rollrl.dynamics.plates_forces import (
     GraspSpec,
     contact_axis_ratio,
     friction_report,
+    limit_lift_change,
     plate_contact_forces,
     plate_contacts,
 )
@@ -101,6 +102,7 @@ __all__ = [
     "friction_report",
     "glide",
     "gliding_rate",
+    "limit_lift_change",
     "plate_contact_forces",
     "plate_contacts",
     "roll",

@@ -39,6 +39,7 @@ __all__ = [
     "GraspSpec",
     "contact_axis_ratio",
     "friction_report",
+    "limit_lift_change",
     "plate_contact_forces",
     "plate_contacts",
 ]
@@ -171,6 +172,68 @@ def contact_axis_ratio(c_top, c_bot, strict: bool = True) -> np.ndarray:
         raise InvalidInputError("contact_axis_ratio: the upper contact must lie above the lower")
     dz = np.where(ok, d[..., 2], 1.0)
     return np.where(ok, np.hypot(d[..., 0], d[..., 1]) / dz, np.inf)
+
+
+def limit_lift_change(action, previous, d, max_speed: float, max_change: float) -> np.ndarray:
+    """The actions closest to ``action`` whose plate descent is at most ``max_change`` faster.
+
+    The upper plate is a carriage pressed down by the grasp force alone, so it can only
+    *follow* the body down at f_g/m_carriage; the plates model makes it rise at
+    ġ = −v·d_xy/d_z for the plate velocity v = a·max_speed (rolling without slip or spin,
+    :mod:`rollrl.kinematics.plates`, docs/design.md §3.2).  An action that turns ġ down
+    by Δ at once opens a gap of ≈ Δ²/(2 f_g/m) before the carriage catches up, and a tilted
+    body falls away (docs/results.md, *In MuJoCo physics*).  This limits the change:
+    ġ(a') ≥ ġ(a_prev) − max_change at the current axis d, i.e. a'·u ≤ a_prev·u +
+    max_change/max_speed =: L with u = d_xy/d_z — the closest a' in [−1, 1]² to ``action``.
+    Where ``action`` obeys it, it is returned; else the answer lies on the line a'·u = L, at
+    the projection of ``action`` clamped to the line's segment inside the box (not empty:
+    ``previous`` lies strictly inside the half-plane and ``action`` outside it).  Rows whose
+    axis is not upright (d_z ≤ 0, a lost contact) are returned unchanged.
+
+    Args:
+        action: [B, 2] normalized actions in [−1, 1]².
+        previous: [B, 2] the actions of the step before, in [−1, 1]² (zeros at a start).
+        d: [B, 3] contact axes c_top − c_bot (m).
+        max_speed: plate speed of a unit action (m/s), > 0.
+        max_change: Δ (m/s), > 0.
+
+    Returns:
+        [B, 2] the limited actions.
+
+    >>> limit_lift_change([[1.0, 0.0]], [[0.0, 0.0]], [[0.02, 0.0, 0.04]], 0.1, 0.01).tolist()
+    [[0.2, 0.0]]
+    """
+    a = as_array("action", action)
+    prev = as_array("previous", previous, a.shape)
+    d = as_array("d", d, (*a.shape[:-1], 3))
+    if a.shape[-1] != 2:
+        raise InvalidInputError(f"action must hold 2-vectors, got shape {a.shape}")
+    s = positive("max_speed", max_speed)
+    delta = positive("max_change", max_change)
+    up = d[..., 2] > 0
+    u = np.where(up[..., None], d[..., :2] / np.where(up, d[..., 2], 1.0)[..., None], 0.0)
+    uu = np.einsum("...i,...i->...", u, u)
+    limit = np.einsum("...i,...i->...", prev, u) + delta / s
+    excess = np.einsum("...i,...i->...", a, u) - limit
+    bad = (excess > 0) & (uu > 0)
+    if not bad.any():
+        return a.copy()
+    out = a.copy()
+    ab, ub, eb, ubb = a[bad], u[bad], excess[bad], uu[bad]
+    p0 = ab - (eb / ubb)[:, None] * ub  # the projection onto the line a'·u = L
+    w = np.stack([-ub[:, 1], ub[:, 0]], axis=1) / np.sqrt(ubb)[:, None]  # along the line
+    lo = np.full(len(ab), -np.inf)
+    hi = np.full(len(ab), np.inf)
+    for i in range(2):  # the segment of the line inside the box: p0 + t w, t in [lo, hi]
+        wi = w[:, i]
+        moving = np.abs(wi) > 1e-15
+        safe = np.where(moving, wi, 1.0)
+        t1, t2 = (-1.0 - p0[:, i]) / safe, (1.0 - p0[:, i]) / safe
+        lo = np.where(moving, np.maximum(lo, np.minimum(t1, t2)), lo)
+        hi = np.where(moving, np.minimum(hi, np.maximum(t1, t2)), hi)
+    t = np.clip(0.0, lo, hi)
+    out[bad] = np.clip(p0 + t[:, None] * w, -1.0, 1.0)  # the clip only trims round-off
+    return out
 
 
 def plate_contact_forces(c_top, c_bot, grasp_force: float, weight: float = 0.0,

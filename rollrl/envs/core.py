@@ -25,7 +25,7 @@ import dataclasses
 
 import numpy as np
 
-from rollrl.dynamics.plates_forces import contact_axis_ratio
+from rollrl.dynamics.plates_forces import contact_axis_ratio, limit_lift_change
 from rollrl.envs import _streams
 from rollrl.envs.cost_to_go import sphere_cost_to_go
 from rollrl.envs.objects import RollingObject
@@ -568,6 +568,9 @@ class RollingCore:
         a = self.check_action(action)
         if self.residual:
             a = np.clip(a + self.planner.action, -1.0, 1.0)
+        if task.max_lift_change is not None:
+            a = limit_lift_change(a, self.last_action, self.contact_axis(), task.max_speed,
+                                  task.max_lift_change)
         was_singular = self._stopped()
         if task.max_friction_ratio is not None:
             ratio0 = contact_axis_ratio(*self.physics.contacts(), strict=False)
@@ -613,6 +616,13 @@ class RollingCore:
             self.planner.act(np.arange(self.num_envs), self.estimated_state())
         info = self.info(success, singular, terms, pos_err)
         return reward, terminated, truncated, info
+
+    def contact_axis(self) -> np.ndarray:
+        """The contact axis c_top − c_bot [B, 3] the gripper knows: located, else true."""
+        if self.sensing is None:
+            c_top, c_bot = self.physics.contacts()
+            return c_top - c_bot
+        return self.sensing.upper - self.sensing.lower
 
     def _stopped(self) -> np.ndarray:
         """Sub-envs ended by the singularity rule or by ``max_friction_ratio``, bool [B]."""
@@ -667,6 +677,8 @@ class RollingCore:
             info["coverage"] = self.sensing.coverage.fraction
         if self.planner is not None:
             info["planner_action"] = self.planner.action.copy()
+        if self.task.max_lift_change is not None:  # the executed action, after the guard
+            info["action"] = self.last_action.copy()
         zero = np.zeros(B)
         for name in ("reward_progress", "reward_action", "reward_success", "reward_singular"):
             info[name] = zero.copy() if terms is None else terms[name]

@@ -103,7 +103,8 @@ class PlateBallEnv(RollingEnv):
     (centre, m), `contact_position` (lower contact (x, y), m), `friction_ratio` (|d_xy|/d_z,
     the quasi-static tangential/normal force ratio at the plates, to compare with μ), `steps`,
     `singular`, the reward terms, and `goal_position`, `position_error` (m) with a position
-    goal, `planner_action` with a planner.
+    goal, `planner_action` with a planner, `action` (the executed action) with
+    ``max_lift_change``.
 
     ## Arguments
 
@@ -122,6 +123,7 @@ class PlateBallEnv(RollingEnv):
     | `spin_max_angle` | 0.6 | rad; the largest turn of a spin episode |
     | `max_friction_ratio` | None | end episodes whose friction ratio rises past it (training) |
     | `soft_friction_ratio` | 0.6 | ratio above which `reward.friction` costs |
+    | `max_lift_change` | None | carriage guard: most an action turns ġ down, m/s (`TaskConfig`) |
     | `position_goal` | False | also ask for a lower-contact position |
     | `position_threshold` | 0.005 | m |
     | `goal_position_radius` | 0.03 | m |

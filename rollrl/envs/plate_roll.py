@@ -144,7 +144,7 @@ class PlateRollEnv(RollingEnv):
     `plate_travel`, `object_position`, `contact_position`, `friction_ratio`, `steps`,
     `singular`, reward terms),
     plus `object` (index in the set); with sensing `estimated_orientation_error` (rad) and
-    `coverage`.
+    `coverage`; `action` with ``max_lift_change``.
 
     ## Arguments
 
@@ -164,6 +164,7 @@ class PlateRollEnv(RollingEnv):
     | `spin_fraction`, `spin_max_angle` | 0, 0.6 | as `PlateBall-v0` (training only; suites pin 0) |
     | `max_friction_ratio` | None | as `PlateBall-v0` (training only; suites pin None) |
     | `soft_friction_ratio` | 0.6 | as `PlateBall-v0` (the friction cost's threshold) |
+    | `max_lift_change` | None | as `PlateBall-v0`: the carriage guard (m/s; not pinned by suites) |
     | `goal_position_radius`, `reward`, `clock_periods` | | as `PlateBall-v0` |
     | `planner`, `residual` | | as `PlateBall-v0` |
     | `max_steps` | 100 | time limit, steps |

@@ -149,6 +149,15 @@ class TaskConfig:
     ``info["singular"]``, the singular penalty); a start above it may still turn back.  The
     analytic contacts hold at any ratio; in MuJoCo a plate loses the body once the ratio nears
     0.9–1 (docs/results.md, *In MuJoCo physics*).  None: no limit; else > 0."""
+    max_lift_change: float | None = None
+    """The carriage guard (an actuation setting, not pinned by the suites; None: off): the
+    most, in m/s, by which an action may turn the upper plate's vertical speed down from the
+    last action's at the current contact axis — the env replaces the action by the closest one
+    that obeys it (:func:`~rollrl.dynamics.plates_forces.limit_lift_change`; the located
+    contact axis with sensing, the true one without).  The upper plate is a carriage that the
+    grasp force alone presses down, at f_g/m = 10 m/s² in MuJoCo: a sudden turn from rising to
+    falling opens a gap and a tilted body falls away (docs/results.md, *In MuJoCo physics*).
+    ``info["action"]`` is the executed action.  Else > 0."""
     soft_friction_ratio: float = 0.6
     """ρ_soft of the friction cost (``reward.friction``): ratios above it cost, > 0."""
     position_goal: bool = False
@@ -195,6 +204,11 @@ class TaskConfig:
                                 or not np.isfinite(lim) or lim <= 0):
             raise InvalidInputError(f"max_friction_ratio must be None or a finite number > 0, "
                                     f"got {lim!r}")
+        lift = self.max_lift_change
+        if lift is not None and (isinstance(lift, bool) or not isinstance(lift, int | float)
+                                 or not np.isfinite(lift) or lift <= 0):
+            raise InvalidInputError(f"max_lift_change must be None or a finite number > 0 "
+                                    f"(m/s), got {lift!r}")
         soft = self.soft_friction_ratio
         if isinstance(soft, bool) or not isinstance(soft, int | float) or not np.isfinite(soft) \
                 or soft <= 0:

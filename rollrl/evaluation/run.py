@@ -66,6 +66,7 @@ def evaluate(
     objects: str | Path | None = None,
     video: str | Path | None = None,
     video_episodes: int = 1,
+    env: dict | None = None,
 ) -> tuple[dict, Path]:
     """Run the contenders on a suite and write results.json, results.md, results.png.
 
@@ -93,6 +94,10 @@ def evaluate(
             ``CONTENDER-episodeI.mp4`` for each contender, and ``side_by_side.mp4`` /
             ``side_by_side.gif`` of every contender's first episode (same task, side by side).
         video_episodes: how many episodes of each contender ``video`` records (≥ 1).
+        env: flat env arguments that replace the checkpoint's own (or the suite's) for every
+            contender, e.g. ``{"max_lift_change": 0.03}``; the suite's pinned (task) fields are
+            refused (:meth:`~rollrl.evaluation.suites.Suite.override`).  Recorded in
+            results.json as ``env_overrides``.
 
     Returns:
         (results dict, output folder).
@@ -136,6 +141,8 @@ def evaluate(
         raise InvalidInputError("nothing to evaluate: give --checkpoint and/or --compare NAMES")
     for n in names:
         spec(n)  # unknown names fail before any work
+    if env:
+        own = s.override(own, env)
     episodes = s.episodes if episodes is None else episodes
     if out is None and checkpoint and Path(checkpoint).parent.name == "checkpoints":
         raise InvalidInputError(
@@ -208,5 +215,6 @@ def evaluate(
         "seed": seed,
         "contenders": {n: summarize(r) for n, r in records.items()},
         "objects": str(objects) if objects is not None else None,
+        "env_overrides": dict(env) if env else {},
     }
     return results, write_results(out, results, records)

@@ -100,6 +100,27 @@ class Suite:
         # the MuJoCo suite's backend before PlateRollMuJoCo-v0 checks it.
         return cls.make_config(replace(own, **top))
 
+    def override(self, own: EnvConfig | None, flat: dict) -> EnvConfig:
+        """``own`` (None: this suite's config) with the flat env arguments ``flat`` replaced.
+
+        For evaluating a checkpoint under a changed setting that is not the task's (e.g. the
+        carriage guard ``max_lift_change`` or the sensor noise).
+
+        Raises:
+            InvalidInputError: an unknown argument, a bad value (named by the env's config),
+                or one of the suite's pinned fields (the task is the suite's).
+        """
+        cls = type(self.config)
+        inside = cls._components()
+        for key in flat:
+            comp = inside.get(key)
+            path = f"{comp}.{cls.RENAME.get(key, key)}" if comp else key
+            if path in self.pinned:
+                raise InvalidInputError(
+                    f"env argument {key!r} is pinned by suite {self.name!r} (its task: "
+                    f"{', '.join(self.pinned)}); choose another suite for another task")
+        return cls.from_kwargs(self.config if own is None else own, **flat)
+
     def episode(self, i: int, n_objects: int | None = None) -> tuple[int, dict]:
         """(reset seed, reset options) of episode i."""
         rng = np.random.default_rng([self.seed, int(i)])
