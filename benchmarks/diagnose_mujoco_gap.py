@@ -24,6 +24,13 @@ three ways:
 Options to test a cause (diagnosis only; the suites and the env's defaults are untouched):
 ``--friction MU`` sets the sliding friction of the MuJoCo model, ``--carriage-mass KG`` the
 upper plate's carriage mass; ``--episodes 0`` runs the analytic closed loop only.
+``--oracle-guard TAU`` filters the agent's actions in MuJoCo by the true shape and pose (a
+diagnosis, not a policy: no gripper knows them): each action is replaced by the nearest of a
+fan of candidates (its direction turned by up to 180°, its length scaled by 1/4 to 1) whose
+quasi-static force ratio with the weight (``upright_friction_ratios`` of
+:mod:`rollrl.dynamics.friction_paths`), predicted along the step by the plates model's
+ω = d × (v + ġ e_z)/|d|², stays at most max(TAU, the ratio now) — does keeping the agent
+inside the cone at execution recover its MuJoCo losses?
 ``--trace I`` runs task I in MuJoCo and prints, for the last ``--trace-ms`` milliseconds before
 the episode ended, every physics step: both contacts' normal force and penetration, the upper
 contact's slip speed against the plate's speed, the friction ratio and the plate's vertical
@@ -46,12 +53,15 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import yaml
+from scipy.spatial.transform import Rotation
 
 import rollrl  # noqa: F401  (registers the envs)
-from rollrl.dynamics.plates_forces import contact_axis_ratio
+from rollrl.dynamics.friction_paths import upright_friction_ratios
+from rollrl.dynamics.plates_forces import GraspSpec, contact_axis_ratio
 from rollrl.envs.mujoco_config import MuJoCoGripperConfig
 from rollrl.evaluation.headtohead import contender_config
 from rollrl.evaluation.suites import get_suite
+from rollrl.geometry.mesh import surface_mesh
 from rollrl.geometry.so3 import matrix_to_quat
 from rollrl.training.checkpoint import load_agent
 from rollrl.training.config import load_config
@@ -64,10 +74,13 @@ def angle(R: np.ndarray) -> float:
 
 
 def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None,
-             grasp_force: float | None = None):
-    """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task)."""
+             grasp_force: float | None = None, env: dict | None = None):
+    """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task),
+    with the flat env arguments ``env`` replaced (``--env``, as eval.py's)."""
     suite = get_suite(suite_name)
     own = load_config(run / "config.yaml", check_env=False).env.config
+    if env:
+        own = suite.override(own, env)
     config = contender_config(suite, "agent", own)
     if grasp_force is not None:  # a test of the cause; the suites keep theirs
         config = dataclasses.replace(config, physics=dataclasses.replace(
@@ -78,7 +91,73 @@ def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | No
     return env, suite
 
 
-def mujoco_episode(env, suite, agent, i: int) -> dict:
+class OracleGuard:
+    """``--oracle-guard``: the agent's action → the nearest candidate inside the cone (doc).
+
+    Args:
+        core: the MuJoCo env's core (its true bodies, pose and task).
+        tau: the largest force ratio (with the weight) a step may reach, unless the ratio
+            already exceeds it (then it may not rise).
+        mj: the MuJoCo model's settings (μ, density; the weight and centre of mass of each
+            body are those of its mesh, as MuJoCo's).
+        substeps: prediction steps per control step.
+    """
+
+    TURNS = np.deg2rad([0, 20, -20, 45, -45, 70, -70, 90, -90, 135, -135, 180])
+    SCALES = (1.0, 0.75, 0.5, 0.25)
+
+    def __init__(self, core, tau: float, mj: MuJoCoGripperConfig, substeps: int = 6):
+        self.core, self.tau, self.mj, self.substeps = core, float(tau), mj, int(substeps)
+        self.specs: dict[str, GraspSpec] = {}
+        self.guarded = 0
+
+    def _spec(self, obj) -> GraspSpec:
+        if obj.name not in self.specs:
+            mesh = surface_mesh(obj.surface, self.mj.mesh_subdivisions)
+            self.specs[obj.name] = GraspSpec(
+                grasp_force=self.core.physics.grasp_force, mu=self.mj.friction[0],
+                mass=self.mj.object_density * mesh.volume(), com=tuple(mesh.centroid()))
+        return self.specs[obj.name]
+
+    def _worst_ratio(self, surface, spec, R, V) -> np.ndarray:
+        """The largest ratio along one step from R [3, 3] at plate velocities V [K, 2]."""
+        K = len(V)
+        Rs = np.repeat(R[None], K, axis=0)
+        worst = np.zeros(K)
+        h = self.core.task.dt / self.substeps
+        for j in range(self.substeps + 1):
+            n = Rs[:, 2, :]  # Rᵀ e_z
+            worst = np.maximum(worst, upright_friction_ratios(surface, n, spec))
+            if j == self.substeps:
+                return worst
+            d = np.einsum("kij,kj->ki", Rs, surface.support_point(n) - surface.support_point(-n))
+            gdot = -np.einsum("ki,ki->k", d[:, :2], V) / d[:, 2]  # the plates model's ġ and ω
+            w = np.cross(d, np.concatenate([V, gdot[:, None]], axis=1)) / np.einsum(
+                "ki,ki->k", d, d)[:, None]
+            Rs = Rotation.from_rotvec(w * h).as_matrix() @ Rs
+        return worst
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        phys = self.core.physics
+        obj = self.core.objects[int(phys.object_index[0])]
+        spec = self._spec(obj)
+        R = phys.rotation()[0]
+        r = float(np.linalg.norm(a))
+        base = float(np.arctan2(a[1], a[0])) if r > 1e-9 else 0.0
+        turns = base + self.TURNS[:, None]
+        fan = max(r, 0.3) * np.stack([np.cos(turns), np.sin(turns)], axis=-1)[:, None, :] * \
+            np.array(self.SCALES)[None, :, None]
+        cand = np.clip(np.concatenate([a[None], np.zeros((1, 2)), fan.reshape(-1, 2)]), -1, 1)
+        rho = self._worst_ratio(obj.surface, spec, R, cand * self.core.task.max_speed)
+        now = upright_friction_ratios(obj.surface, R[2][None], spec)[0]
+        ok = rho <= max(self.tau, now + 1e-9)
+        dist = np.linalg.norm(cand - a, axis=1)
+        i = int(np.flatnonzero(ok)[np.argmin(dist[ok])]) if ok.any() else int(np.argmin(rho))
+        self.guarded += i != 0
+        return cand[i]
+
+
+def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) -> dict:
     """Episode i of the MuJoCo suite, closed loop, with the per-step figures of the module doc."""
     core = env.unwrapped.core
     phys = core.physics
@@ -105,8 +184,10 @@ def mujoco_episode(env, suite, agent, i: int) -> dict:
             n0 = len(ratios)
             a, _ = agent.predict(obs, deterministic=True)
             a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+            if guard is not None:
+                a = guard(a.reshape(2))
             obs, _, terminated, truncated, info = env.step(a)
-            actions.append(a)
+            actions.append(np.asarray(info.get("action", a)))  # executed (after a guard)
             step_ratio.append(max(ratios[n0:], default=np.inf))  # inf: no contact seen
             R = phys.rotation()[0]
             rolled += angle(R @ R_prev.T)
@@ -269,6 +350,12 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a MuJoCoGripperConfig field for the test, e.g. impratio=1 or "
                          "object_gravity=false (YAML value; repeatable)")
+    ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                    help="an env argument replacing the agent's own in both physics (YAML "
+                         "value; repeatable), e.g. max_lift_change=0.03 (the carriage guard)")
+    ap.add_argument("--oracle-guard", type=float, default=None, metavar="TAU",
+                    help="filter the agent's MuJoCo actions to keep the true force ratio ≤ TAU "
+                         "(diagnosis; module doc)")
     ap.add_argument("--trace", type=int, default=None, metavar="I",
                     help="print the physics steps before task I's end (first run only)")
     ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
@@ -289,32 +376,46 @@ def main() -> None:
             parsed, list) else parsed})
     if args.set:
         print("MuJoCo settings changed: " + ", ".join(args.set))
+    env = {}
+    for item in args.env:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            ap.error(f"--env {item!r}: expected KEY=VALUE")
+        env[key] = yaml.safe_load(value)
+    if env:
+        print("env arguments changed: " + ", ".join(args.env))
     mu = mj_config.friction[0]
     print(f"MuJoCo μ = {mu:g}, carriage mass {mj_config.carriage_mass:g} kg; first "
           f"{args.episodes} tasks of plateroll-mujoco-test / plateroll-test")
     if args.trace is not None:
         run = args.runs[0]
-        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force, env)
         trace_episode(env_m, suite_m, load_agent(run), args.trace, args.trace_ms)
         return
     for run in args.runs:
         t0 = time.perf_counter()
         agent = load_agent(run)
-        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force, env)
         mj = []
+        guard = None if args.oracle_guard is None else OracleGuard(
+            env_m.unwrapped.core, args.oracle_guard, mj_config)
         for i in range(args.episodes):
-            e = mujoco_episode(env_m, suite_m, agent, i)
+            e = mujoco_episode(env_m, suite_m, agent, i, guard)
             r = e["ratio"]
             print(f"  episode {i:2d} {e['end']:28s} steps {len(r) - 1:3d}, friction ratio at the "
                   f"start {r[0]:.2f}, largest {r[np.isfinite(r)].max():.2f}", flush=True)
             mj.append(e)
         if mj:
             _mujoco_figures(run, mj, mu, t0)
+            if guard is not None:
+                steps = sum(len(e["actions"]) for e in mj)
+                print(f"  oracle guard (ratio ≤ {args.oracle_guard:g}): changed {guard.guarded} "
+                      f"of {steps} actions")
         n_a = args.episodes if args.analytic_episodes is None else args.analytic_episodes
         cut = 0.9 * mu
         if n_a == 0:
             continue
-        env_a, suite_a = make_env("plateroll-test", run)
+        env_a, suite_a = make_env("plateroll-test", run, env=env)
         if mj:
             rep = np.array([analytic_replay(env_a, e) for e in mj[:n_a]])
             good = np.isfinite(rep[:, 0])

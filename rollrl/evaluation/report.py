@@ -162,7 +162,9 @@ def _plateroll_test(ev: _Evidence) -> str:
              "ablations/plateroll-wide-clock-seed0", e, "agent"),
             ("agent: the mixed-set agent (`plateroll_mixed.yaml`; earlier env)", _MIXED, e,
              "agent")]
-    rows.append(("continuation-replan", "plateroll-seed0", e, "continuation-replan"))
+    rows += [(n if n != "continuation" else "continuation (oracle: true shape and state)",
+              "plateroll-seed0", e, n) for n in
+             ("continuation", "continuation-reconstructed", "continuation-replan", "random")]
     rows += [(f"{n} (earlier env)", _MIXED, e, n) for n in
              ("continuation-reconstructed", "continuation-replan", "random")]
     rows.append(("continuation (oracle: true shape and state; earlier env)", _MIXED,
@@ -214,6 +216,41 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   ev.contender("ablations/plateroll-world-friction-seed0", e,
                                deterministic=True)),
     ])
+
+
+_HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-seed1", "ablations/plateroll-seed2")
+
+
+def _plateroll_mujoco_guard(ev: _Evidence) -> str:
+    """The headline's seeds in MuJoCo (200 episodes) without and with the carriage guard.
+
+    The guard's column is ``eval.py --env max_lift_change=0.03``; each file's
+    ``env_overrides`` and episode count are checked.
+    """
+    cols = (("eval-plateroll-mujoco-test-200", {}),
+            ("eval-plateroll-mujoco-test-lift", {"max_lift_change": 0.03}))
+    rates: list[list[float]] = [[], []]
+    body = []
+    for seed, run in enumerate(_HEADLINE_SEEDS):
+        row = [f"seed {seed} (`{run}`)"]
+        for k, (e, overrides) in enumerate(cols):
+            results = ev.results(run, e)
+            if results.get("env_overrides", {}) != overrides or results["episodes"] != 200:
+                raise InvalidInputError(
+                    f"checkpoints/{run}/{e}/results.json: env_overrides "
+                    f"{results.get('env_overrides', {})}, {results['episodes']} episodes; the "
+                    f"row claims {overrides}, 200")
+            c = ev.contender(run, e, deterministic=True)
+            rates[k].append(c["success_rate"])
+            row += [_rate(c["success_rate"]), _g(c["final_error_median"]),
+                    _m(c["plate_travel_median"])]
+        body.append(row)
+    body.append(["mean ± std over the 3 seeds", _mean_std(rates[0]), "", "",
+                 _mean_std(rates[1]), "", ""])
+    return _table(("headline agent, `plateroll-mujoco-test` (200 episodes)", "success",
+                   "final error median (rad)", "plate travel median (m)",
+                   "with the carriage guard: success", "final error median (rad)",
+                   "plate travel median (m)"), body)
 
 
 _PLATEROLL_ABLATIONS = (
@@ -429,8 +466,8 @@ _HEADLINE = (
      "agent"),
     ("plateroll-test", "continuation on the reconstruction, re-planning", "plateroll-seed0",
      "eval-plateroll-test", "continuation-replan"),
-    ("plateroll-test", "continuation on the true shape (oracle; earlier env)", _MIXED,
-     "eval-plateroll-test-oracle", "continuation"),
+    ("plateroll-test", "continuation on the true shape (oracle)", "plateroll-seed0",
+     "eval-plateroll-test", "continuation"),
     ("plateroll-test-hard", "PPO agent (sensing only)", "plateroll-seed0",
      "eval-plateroll-test-hard", "agent"),
     ("plateroll-mujoco-test", "PPO agent (sensing only; 50 episodes)", "plateroll-seed0",
@@ -463,6 +500,7 @@ TABLES: dict[str, Callable[[_Evidence], str]] = {
     "plateroll-test": _plateroll_test,
     "plateroll-sampled": _plateroll_sampled,
     "plateroll-mujoco": _plateroll_mujoco,
+    "plateroll-mujoco-guard": _plateroll_mujoco_guard,
     "plateroll-ablations": _plateroll_ablations,
     "plateroll-seeds": _plateroll_seeds,
     "plateroll-wide": _plateroll_wide,
