@@ -197,6 +197,33 @@ def test_rows_take_their_own_substeps_and_match_the_row_alone():
         np.testing.assert_allclose(both.state()[i], alone.state()[0], rtol=0, atol=1e-14)
 
 
+def test_each_row_chooses_the_a_priori_path_for_itself():
+    """A slower row beside a fast one takes its three plain steps of dt/3 (no estimate) while
+    the fast row runs the doubling control, and each ends where it ends alone (to round-off:
+    the two paths differ by the steps' errors, ~1e-7 here): the choice is the row's own.
+    """
+    easy = _ellipsoid(0.055, 0.05, 0.04)
+    objs = [ASPECT4, easy]
+    q = np.stack([lying_flat(ASPECT4), lying_flat(easy)])
+    phys = AnalyticPhysics(2, objs)
+    slow = 0.25 * phi_skip(phys.step_tolerance) / 0.1 / (DT * rate_bound(easy))  # φ = 0.25
+    u = np.array([[SPEED, 0.015], [0.8 * slow, 0.6 * slow]])
+    phys.reset(np.arange(2), q, np.zeros((2, 2)), np.array([0, 1]))
+    x0 = phys.state()
+    phys.step(u, DT)
+    assert phys.last_rounds >= 4 and phys.last_substeps[0] >= 4
+    assert phys.last_substeps[1] == 3
+    for i, obj in enumerate(objs):
+        model = Plates(obj.surface)
+        ref = reference(model, x0[i], u[i], DT)
+        assert angle(model, phys.state()[i], ref)[0] <= phys.step_tolerance
+        alone = AnalyticPhysics(1, [obj])
+        alone.reset(np.arange(1), q[i : i + 1], np.zeros((1, 2)), np.zeros(1, dtype=int))
+        alone.step(u[i : i + 1], DT)
+        assert alone.last_substeps[0] == phys.last_substeps[i]
+        np.testing.assert_allclose(phys.state()[i], alone.state()[0], rtol=0, atol=1e-14)
+
+
 def test_rate_bound_bounds_the_contact_axis_rate():
     """|ḋ_body|/|d| ≤ |v|·K on random states of an aspect-4 ellipsoid and a star body."""
     rng = np.random.default_rng(5)

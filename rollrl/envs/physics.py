@@ -328,14 +328,14 @@ class AnalyticPhysics:
     def _step_controlled(self, u: np.ndarray, dt: float) -> None:
         """Advance dt under per-env step control: the a-priori rule, else doubling control.
 
-        When every live env's a-priori phase bound φ = |v|·dt·K (module doc) asks for at most
-        ``APRIORI_MAX_STEPS`` steps of φ_skip, they take them without an error estimate (the
-        cheap path of short calls, e.g. a sensor read several times per control period).
-        Otherwise every live env runs the loop of
+        A live env whose a-priori phase bound φ = |v|·dt·K (module doc) asks for at most
+        ``APRIORI_MAX_STEPS`` steps of φ_skip takes them without an error estimate (the cheap
+        path: short calls, e.g. a sensor read several times per control period, and slow or
+        round bodies).  The other live envs run the loop of
         :meth:`~rollrl.kinematics.base.DriftlessSystem.step_controlled`, one batched doubling
-        trial per round over the envs not yet at dt (each round costs about as much whatever
-        its number of envs, so the a-priori envs join the rounds rather than add their own),
-        with the singularity rule's checks and the support-solve warm starts of the rows.  On a
+        trial per round over the envs not yet at dt, with the singularity rule's checks and the
+        support-solve warm starts of the rows.  The choice is each env's own, so an env's
+        truth does not depend on the others in the batch.  On a
         ShapeBatch with the compiled kernels the whole call is one kernel call
         (:meth:`~rollrl.kinematics.plates.Plates.controlled_period`, the same queries per row);
         the numpy code below is the reference and takes the calls the kernel hands back.
@@ -348,10 +348,8 @@ class AnalyticPhysics:
         phi = np.linalg.norm(u, axis=1) * dt * self._rate_bound[self.object_index]
         n_pri = np.maximum(np.ceil(phi / phi_skip(tol)), self.substeps).astype(np.int64)
         pri = live & (n_pri <= APRIORI_MAX_STEPS)
-        if not np.array_equal(pri, live):
-            pri[:] = False
         h_max, h_min = dt / self.substeps, dt / self.max_substeps
-        res = self.system.controlled_period(self.x, u, dt, pri.any() or not live.any(), n_pri,
+        res = self.system.controlled_period(self.x, u, dt, pri, n_pri,
                                             self._h_next, h_min, h_max, tol, self._flag,
                                             self.singular_ratio)
         if res is not None:  # the whole call compiled (Plates.controlled_period)
@@ -412,7 +410,7 @@ class AnalyticPhysics:
         if rows.size == self.num_envs:
             system = self.system
         else:
-            system = Plates(self.shapes.subset(rows), min_gap_ratio=self.singular_ratio)
+            system = Plates(self.shapes.subset(rows), min_gap_ratio=self.system.min_gap_ratio)
         try:
             fine, err = system.doubling_step(x, u, h)
         except SingularConfigurationError:
@@ -435,7 +433,7 @@ class AnalyticPhysics:
         if rows is None:
             system = self.system
         else:
-            system = Plates(self.shapes.subset(rows), min_gap_ratio=self.singular_ratio)
+            system = Plates(self.shapes.subset(rows), min_gap_ratio=self.system.min_gap_ratio)
         try:
             out = system.step(x, u, dt, 1, validate=False)
         except SingularConfigurationError:

@@ -327,7 +327,7 @@ class Plates(DriftlessSystem):
             x = super()._fixed_steps(x, u, h, 1) if res is None else res[0]
         return x
 
-    def controlled_period(self, x, u, dt: float, apriori: bool, n_pri, h_next, h_min: float,
+    def controlled_period(self, x, u, dt: float, apriori, n_pri, h_next, h_min: float,
                           h_max: float, tolerance: float, flag, hold_ratio: float):
         """The step-controlled physics call of the envs in one compiled call, or None.
 
@@ -356,13 +356,14 @@ class Plates(DriftlessSystem):
         x = np.array(x, dtype=np.float64, order="C")
         u_in, u = u, np.empty((B, 2))
         u[...] = u_in
+        apriori = np.broadcast_to(np.asarray(apriori, dtype=np.bool_), (B,)).copy()
         n_pri = np.array(n_pri, dtype=np.int64)
         h_next = np.array(h_next, dtype=np.float64)
         flag = np.array(flag, dtype=np.bool_)
         out, c_top, c_bot = np.empty_like(x), np.empty((B, 3)), np.empty((B, 3))
         steps, status = np.zeros(B, dtype=np.int64), np.zeros(B, dtype=np.int8)
         saved = surface.save_slots()
-        rounds = _plates_period(x, u, float(dt), bool(apriori), n_pri, h_next, float(h_min),
+        rounds = _plates_period(x, u, float(dt), apriori, n_pri, h_next, float(h_min),
                                 float(h_max), float(tolerance), flag, self.min_gap_ratio,
                                 float(hold_ratio), *surface.kernel_support(), out, c_top, c_bot,
                                 steps, status)
@@ -714,11 +715,11 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
                    status):
     """One step-controlled physics call of dt (``AnalyticPhysics._step_controlled``), row by row.
 
-    x [B, 17], u [B, 2]; ``apriori``: every live row takes its n_pri [B] plain CF4 steps of
-    dt/n_pri (the a-priori path, a batch-wide choice made by the caller), else each live row
-    runs the doubling control from its proposal h_next [B] (clipped to [h_min, h_max]; written
-    back) with the orientation ``tolerance`` per dt.  flag [B] (in/out): the rows held by the
-    singularity rule (not stepped; a non-finite result or a contact axis within
+    x [B, 17], u [B, 2]; ``apriori`` [B]: the live rows it marks take their n_pri [B] plain
+    CF4 steps of dt/n_pri (the a-priori path, the caller's choice per row), the other live rows
+    run the doubling control from their proposal h_next [B] (clipped to [h_min, h_max];
+    written back) with the orientation ``tolerance`` per dt.  flag [B] (in/out): the rows held
+    by the singularity rule (not stepped; a non-finite result or a contact axis within
     ``hold_ratio`` of the plates at the end flags a row, which then keeps its state before
     its last accepted step).  Outputs: x_out [B, 17], the contacts at the end c_top, c_bot
     [B, 3] (each row's queries of n, then −n, as :meth:`Plates.contacts`; again for every row
@@ -727,7 +728,7 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
     reads and writes its own slots).
 
     Returns:
-        The batched doubling rounds (the most of any row; 0 on the a-priori path), or −1 when a
+        The batched doubling rounds (the most of any row; 0 for a-priori rows), or −1 when a
         row needs the numpy path (status [B] 1: a solve left to the generic one, 2: a stage
         breaking the singularity rule, whose numpy path bisects the rows; a contact query left
         to the generic one marks row 0): the caller then restores the slots and makes the call
@@ -757,11 +758,12 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
         # One loop and one call site of the inlined CF4 row for both paths (each call site
         # compiles the whole solve again): the a-priori path's n_pri plain steps of dt/n_pri,
         # or the doubling control's trials until the row reaches dt.
+        ap = apriori[r]
         t = 0.0
         n_round = 0
         j = 0
         while True:
-            if apriori:
+            if ap:
                 if j >= n_pri[r]:
                     break
                 ha = dt / n_pri[r]
@@ -773,14 +775,14 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
                 ha = min(h, rest)
                 if rest - ha < 1e-3 * ha:  # no sliver at the end
                     ha = rest
-            code, err = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], ha, not apriori, ratio, batch,
+            code, err = _cf4_row(r, x_out[r], u[r, 0], u[r, 1], ha, not ap, ratio, batch,
                                  tol, max_iter, tab, work, scratch, rs, fine, coarse)
             if code:
                 status[r] = code
                 return -1
             if not _finite_row(fine):
                 flag[r] = True
-            if apriori:  # unchecked: every plain step is accepted
+            if ap:  # unchecked: every plain step is accepted
                 if flag[r]:
                     break
                 ok = True
@@ -793,15 +795,15 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
                     prev[r, i] = x_out[r, i]
                     x_out[r, i] = fine[i]
                 steps[r] += 1
-                if not apriori:
+                if not ap:
                     t += ha
                     if dt - t <= 1e-12 * dt:
                         t = dt
             # A step cut short by the end of dt keeps the earlier proposal (propose_step).
-            if not apriori and not (ok and ha < h * (1 - 1e-12)):
+            if not ap and not (ok and ha < h * (1 - 1e-12)):
                 ratio_e = allowed / max(err, 1e-300) if err > 0 else np.inf
                 h = max(ha * min(max(0.9 * ratio_e ** (1.0 / CF4_ORDER), 0.2), 4.0), h_min)
-        if not apriori:  # the a-priori rows keep their proposal
+        if not ap:  # the a-priori rows keep their proposal
             h_next[r] = h
             rounds = max(rounds, n_round)
     dirs, s_top, s_bot, n_unit = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3)), \
