@@ -350,3 +350,34 @@ def test_results_tables_per_family_and_per_body():
     many = {f"star/test/{i}": bodies["star/test/0"] for i in range(PER_BODY_ROWS + 1)}
     md = markdown_table({**results, "contenders": {"agent": row({**many, **bodies})}})
     assert "Per family" in md and "Per body" not in md
+
+
+def test_world_shape_truth_is_the_true_body_while_the_rest_is_sensing():
+    core = _rolled(False, steps=30, world_shape_truth=True)
+    obs = core.observe().astype(np.float64)
+    L = core.layout
+    n = len(WORLD_DIRECTIONS)
+    # The true body at its full degree after the true rotation (float32 observations).
+    np.testing.assert_allclose(obs[:, L.slices["shape_world"]] * ELL, _true_radius_world(core),
+                               rtol=3e-7)
+    # The curvature at the true contacts: the critic's copy of the same truth, bit for bit.
+    crit = obs[:, L.slices["critic_state"]]
+    np.testing.assert_array_equal(obs[:, L.slices["contact_curvature"]], crit[:, 13 + n:])
+    # The rest is still sensing: the contact axis is the located one, not the true one.
+    c_top, c_bot = core.physics.contacts()
+    s = core.sensing
+    np.testing.assert_allclose(obs[:, L.slices["contact_axis"]],
+                               (s.upper - s.lower) / ELL, rtol=1e-6, atol=1e-6)
+    assert np.abs(obs[:, L.slices["contact_axis"]] - (c_top - c_bot) / ELL).max() > 1e-5
+    # Without the flag the same rollout observes the reconstruction, which is not the truth.
+    plain = _rolled(False, steps=30).observe().astype(np.float64)
+    assert np.abs(plain[:, L.slices["shape_world"]] * ELL - _true_radius_world(core)).max() \
+        > 1e-4
+
+
+def test_world_shape_truth_needs_world_shape():
+    from rollrl.envs.plate_roll import PlateRollConfig
+    from rollrl.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"world_shape_truth=True .*world_shape=False"):
+        PlateRollConfig.from_kwargs(world_shape_truth=True)

@@ -98,6 +98,7 @@ class RollingCore:
         residual: bool = False,
         world_shape: bool = False,
         critic_state: bool = False,
+        world_shape_truth: bool = False,
         object_weights: np.ndarray | None = None,
         shape_observed_degree: int | None = None,
     ):
@@ -137,7 +138,11 @@ class RollingCore:
         if (world_shape or critic_state) and shape_degree is None:
             raise InvalidInputError("world_shape and critic_state need a body to observe "
                                     "(PlateRoll-v0); this env has no shape")
+        if world_shape_truth and not world_shape:
+            raise InvalidInputError("world_shape_truth=True needs world_shape=True")
         self.world_shape = bool(world_shape)
+        # The world-frame fields from the truth while the rest is sensing (a diagnosis).
+        self.world_shape_truth = bool(world_shape_truth)
         self.critic_state = bool(critic_state)
         if shape_degree is not None:
             from rollrl.envs.objects import ObjectSet
@@ -503,7 +508,9 @@ class RollingCore:
                     obs[:, L.slices["pose_residual"]] = np.stack([s.residual[sl], sigma_theta],
                                                                  axis=1)
         if "shape_world" in L:
-            if self.sensing is None:
+            if self.world_shape_truth:
+                g = self._true_geometry(sl, self._full_coefficients)
+            elif self.sensing is None:
                 g = self._true_geometry(sl, self._true_coefficients)
             else:
                 s = self.sensing

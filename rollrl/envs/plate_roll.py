@@ -103,7 +103,9 @@ class PlateRollEnv(RollingEnv):
     at the body directions of both located contacts, rotated to the world: the plates' plane
     is the world xy, so these are the contact curvature forms that Montana's equations turn
     into contact motion (docs/design.md §3.2).  ``shape`` holds the same body in the estimate's
-    frame, where the policy cannot place it.
+    frame, where the policy cannot place it.  With ``world_shape_truth`` both fields are the
+    true body's at its full degree in its true pose at the true contacts while the rest stays
+    sensing: what a perfect reconstruction and pose estimate would give (a diagnosis).
 
     ⁸ The true e (3) and its quaternion (4), the true contact axis /ℓ (3), the rotation vector
     of the pose estimate's error (3; zeros with ``privileged``) and the true body's
@@ -186,6 +188,7 @@ class PlateRollEnv(RollingEnv):
     | `mujoco_timestep` | 0.001 | MuJoCo's step (s), mujoco only: ≤ solref/2 (2 ms), dividing dt |
     | `world_shape` | False | the shape in the world frame (`shape_world`, `contact_curvature`) ⁷ |
     | `critic_state` | False | append the true state for an asymmetric critic (`critic_state`) ⁸ |
+    | `world_shape_truth` | False | diagnosis: the world-frame fields of the true body and pose ⁷ |
     | `render_mode` | None | None, `"rgb_array"` or `"human"` (`rollrl.envs.render`) |
 
     ¹ With an object file, `split` None takes every body of the file, a name only the bodies
@@ -246,7 +249,8 @@ class PlateRollEnv(RollingEnv):
             c.task, backend, objects_named=True, privileged=o.privileged, sensing=c.sensing,
             shape_degree=c.sensing.shape_degree, sensor_noise=noise_model(c.sensor_noise),
             planner=c.planner, residual=c.residual, world_shape=o.world_shape,
-            critic_state=o.critic_state, object_weights=weights,
+            critic_state=o.critic_state, world_shape_truth=o.world_shape_truth,
+            object_weights=weights,
             shape_observed_degree=o.shape_observed_degree,
         )
 
@@ -337,14 +341,22 @@ class ObservationConfig:
     """Add the shape in the world frame (``shape_world``, ``contact_curvature``)."""
     critic_state: bool = False
     """Append the true state for an asymmetric critic (``critic_state``)."""
+    world_shape_truth: bool = False
+    """With ``world_shape``: those fields from the true body (full degree) in its true pose at
+    the true contacts, the rest sensing — a diagnosis of what a perfect reconstruction and
+    pose estimate would give the policy, not a deployable observation."""
     shape_observed_degree: int | None = None
     """Degree of the observed ``shape`` coefficients: the leading ones of the reconstruction
     (None: all, the reconstruction's ``shape_degree``; 0: the size only).  Lets the fit (and
     ``shape_world``) use degree N while the policy sees fewer coefficients."""
 
     def __post_init__(self):
-        for name in ("privileged", "world_shape", "critic_state"):
+        for name in ("privileged", "world_shape", "critic_state", "world_shape_truth"):
             object.__setattr__(self, name, bool(getattr(self, name)))
+        if self.world_shape_truth and not self.world_shape:
+            raise InvalidInputError("world_shape_truth=True replaces the world-frame fields "
+                                    "by the truth: it needs world_shape=True, got "
+                                    "world_shape=False")
         if self.shape_observed_degree is not None:
             object.__setattr__(self, "shape_observed_degree",
                                integer("shape_observed_degree", self.shape_observed_degree, 0))
