@@ -306,27 +306,39 @@ def test_policy_adapter_open_loop_and_replanning(rng):
 
 def test_flatness_planner_meets_its_boundary_conditions(rng):
     """The flat path meets the angle BCs by construction and the integral conditions by Newton;
-    executed on a grid its error is the O(dt²) discretization of that continuous path."""
+    executed on a grid its error is the O(dt²) discretization of that continuous path.
+
+    So the residual vector is r(dt) = r₀ + c dt² + O(dt⁴) with r₀ the continuous path's own
+    (Newton to 1e-11 plus Simpson's error), and Richardson's (100 r(dt/10) − r(dt))/99 from
+    2,000 and 20,000 steps recovers r₀ to O(dt⁴) ≈ 1e-2·|r(dt/10)| at 2,000 steps: it must be
+    within the planner's tolerance, whatever the size of c (the path's curvature; the contact
+    goal's flat path has |r| ≈ 1.3e-4 at 2,000 steps).
+    """
     from rollrl.planning.flatness import FlatnessPlanner
 
     sys = PlateBall(R)
     x0 = sys.initial_state()
     goals = [OrientationGoal(random_rotations(1, rng)[0]) for _ in range(3)]
     goals.append(OrientationContactGoal(exp_so3(np.array([0.4, -0.3, 0.8])), [0.02, -0.01], R))
-    errs = {}
-    for n in (200, 2000):
+    res = {}
+    for n in (200, 2000, 20000):
         fp = FlatnessPlanner(EndpointMap(sys, FourierBasis(2, 1, 1.0), n_steps=n))
-        errs[n] = []
+        res[n] = []
         for goal in goals:
             plan = fp.plan(x0, goal)
             assert plan.reason.startswith(("converged", "executed on the grid")), plan.reason
-            errs[n].append(np.linalg.norm(goal.residual(sys, plan.trajectory[-1:])[0]))
+            res[n].append(goal.residual(sys, plan.trajectory[-1:])[0])
             # The executed controls respect the non-spinning kinematics of the plate-ball.
             assert plan.trajectory.shape == (n + 1, 17)
-    errs = {n: np.array(e) for n, e in errs.items()}
-    assert errs[2000].max() < 1e-4
-    ratio = errs[200] / errs[2000]
-    assert np.all((ratio > 60) & (ratio < 160)), ratio  # second order in dt
+    errs = {n: np.array([np.linalg.norm(r) for r in rs]) for n, rs in res.items()}
+    for a, b in ((200, 2000), (2000, 20000)):
+        ratio = errs[a] / errs[b]
+        assert np.all((ratio > 60) & (ratio < 160)), (a, b, ratio)  # second order in dt
+    r0 = [np.linalg.norm(100 * fine - coarse) / 99
+          for fine, coarse in zip(res[20000], res[2000], strict=True)]
+    assert max(r0) < fp.tol, r0
+    # Not vacuous: the grid's own error at 2,000 steps is far above the tolerance somewhere.
+    assert errs[2000].max() > 10 * fp.tol
     with pytest.raises(InvalidInputError, match="PlateBall"):
         FlatnessPlanner(EndpointMap(Plates(Ellipsoid((0.03, 0.02, 0.02))), FourierBasis(2, 1, 1.0)))
 
