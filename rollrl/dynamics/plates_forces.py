@@ -200,8 +200,11 @@ def limit_lift_change(action, previous, d, max_speed: float, max_change: float) 
     Returns:
         [B, 2] the limited actions.
 
-    >>> limit_lift_change([[1.0, 0.0]], [[0.0, 0.0]], [[0.02, 0.0, 0.04]], 0.1, 0.01).tolist()
-    [[0.2, 0.0]]
+    A unit action along d_xy turns ġ by 0.1·0.5 = 0.05 m/s; the nearest action within 0.01 is
+    0.2 of it (to round-off):
+
+    >>> limit_lift_change([[1.0, 0.0]], [[0.0, 0.0]], [[0.02, 0.0, 0.04]], 0.1, 0.01).round(12)
+    array([[0.2, 0. ]])
     """
     a = as_array("action", action)
     prev = as_array("previous", previous, a.shape)
