@@ -215,10 +215,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   "50 episodes)",
                   ev.contender("ablations/plateroll-world-friction-seed0", e,
                                deterministic=True)),
-        _full_row("headline trained and run with the carriage guard (`plateroll_lift.yaml`; "
-                  "200 episodes)",
+        _full_row("headline trained and run with the carriage guard (`plateroll_lift.yaml`, "
+                  "seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-lift-seed0", e + "-200", deterministic=True)),
-        _full_row("headline + asymmetric critic (`plateroll_asym.yaml`; 200 episodes)",
+        _full_row("headline + asymmetric critic (`plateroll_asym.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-asym-seed0", e + "-200", deterministic=True)),
     ])
 
@@ -379,9 +379,9 @@ _PLATEROLL_WIDE = (
     ("… + the degree-4 shape in the world frame + a friction cost (`friction: 20` from 0.7)",
      "`plateroll_world_friction.yaml`", "2 M", {0: "ablations/plateroll-world-friction-seed0"}),
     ("the headline trained with the carriage guard (`max_lift_change: 0.03`)",
-     "`plateroll_lift.yaml`", "2 M", {0: "ablations/plateroll-lift-seed0"}),
+     "`plateroll_lift.yaml`", "2 M", {s: f"ablations/plateroll-lift-seed{s}" for s in (0, 1)}),
     ("the headline + an asymmetric critic (true state and shape; `critic_state`)",
-     "`plateroll_asym.yaml`", "2 M", {s: f"ablations/plateroll-asym-seed{s}" for s in (0, 1)}),
+     "`plateroll_asym.yaml`", "2 M", {s: f"ablations/plateroll-asym-seed{s}" for s in (0, 1, 2)}),
     ("diagnosis: the headline + the *true* body's shape in the world frame, the rest sensing "
      "(`world_shape_truth`)", "`plateroll_world_truth.yaml`", "2 M",
      {s: f"ablations/plateroll-world-truth-seed{s}" for s in (0, 1, 2)}),
