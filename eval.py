@@ -101,17 +101,13 @@ def _main(argv: list[str] | None) -> int:
                              "contender (YAML value; repeatable), e.g. --env "
                              "max_lift_change=0.03; the suite's task fields are refused")
     args = parser.parse_args(argv)
-    env = {}
-    for item in args.env:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            parser.error(f"--env {item!r}: expected KEY=VALUE, e.g. max_lift_change=0.03")
-        import yaml
+    from rollrl.training.config import ConfigError, parse_assignment
 
-        try:
-            env[key] = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            parser.error(f"--env {item!r}: the value is not YAML ({exc.problem})")
+    try:
+        env = dict(parse_assignment(item, "--env", "KEY=VALUE, e.g. max_lift_change=0.03")
+                   for item in args.env)
+    except ConfigError as exc:
+        parser.error(str(exc))
 
     from rollrl.errors import RollrlError
     from rollrl.evaluation import evaluate, markdown_table

@@ -52,7 +52,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
 import rollrl  # noqa: F401  (registers the envs)
@@ -64,7 +63,7 @@ from rollrl.evaluation.suites import get_suite
 from rollrl.geometry.mesh import surface_mesh
 from rollrl.geometry.so3 import matrix_to_quat
 from rollrl.training.checkpoint import load_agent
-from rollrl.training.config import load_config
+from rollrl.training.config import ConfigError, load_config, parse_assignment
 
 
 def angle(R: np.ndarray) -> float:
@@ -367,21 +366,19 @@ def main() -> None:
     if args.carriage_mass is not None:
         mj_config = dataclasses.replace(mj_config, carriage_mass=args.carriage_mass)
     names = {f.name for f in dataclasses.fields(MuJoCoGripperConfig)}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or key not in names:
-            ap.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(names)}")
-        parsed = yaml.safe_load(value)
+    fields = f"FIELD=VALUE with FIELD one of {sorted(names)}"
+    try:
+        sets = [parse_assignment(item, "--set", fields) for item in args.set]
+        env = dict(parse_assignment(item, "--env") for item in args.env)
+    except ConfigError as exc:
+        ap.error(str(exc))
+    for key, parsed in sets:
+        if key not in names:
+            ap.error(f"--set {key!r}: expected {fields}")
         mj_config = dataclasses.replace(mj_config, **{key: tuple(parsed) if isinstance(
             parsed, list) else parsed})
     if args.set:
         print("MuJoCo settings changed: " + ", ".join(args.set))
-    env = {}
-    for item in args.env:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            ap.error(f"--env {item!r}: expected KEY=VALUE")
-        env[key] = yaml.safe_load(value)
     if env:
         print("env arguments changed: " + ", ".join(args.env))
     mu = mj_config.friction[0]

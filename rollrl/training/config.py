@@ -38,6 +38,30 @@ class ConfigError(RollrlError, ValueError):
     """A config file is invalid; the message names the key and the file."""
 
 
+def parse_assignment(text: str, option: str, example: str = "KEY=VALUE") -> tuple[str, Any]:
+    """A command-line ``KEY=VALUE`` (train.py ``--set``, eval.py ``--env``, …) → (KEY, value).
+
+    The value is YAML (``0.03``, ``true``, ``[1, 2]``).
+
+    Raises:
+        ConfigError: no ``=``, an empty key, or a value that is not valid YAML, naming
+            ``option``, the text and the form expected (``example``).
+
+    Example:
+        >>> parse_assignment("max_lift_change=0.03", "--env")
+        ('max_lift_change', 0.03)
+    """
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"{option} {text!r}: expected {example}")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or exc  # one line, not the marked source
+        raise ConfigError(f"{option} {text!r}: the value is not valid YAML ({problem})") from None
+    return key.strip(), value
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The environment."""

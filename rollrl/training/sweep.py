@@ -42,6 +42,7 @@ from rollrl.training.config import (
     ExperimentConfig,
     _check_env_kwargs,
     _Invalid,
+    parse_assignment,
     validate_config,
 )
 from rollrl.training.config import config_from_dict as _config_from_dict
@@ -68,17 +69,11 @@ def parse_override(text: str) -> tuple[str, list[Any]]:
         >>> parse_override("env.kwargs.shape_degree=2")
         ('env.kwargs.shape_degree', [2])
     """
-    key, sep, raw = text.partition("=")
-    if not sep or not key.strip():
-        raise ConfigError(f"--set {text!r}: expected KEY=VALUE or KEY=[V1,V2,...]")
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {text!r}: the value is not valid YAML ({exc})") from None
+    key, value = parse_assignment(text, "--set", "KEY=VALUE or KEY=[V1,V2,...]")
     values = value if isinstance(value, list) else [value]
     if not values:
         raise ConfigError(f"--set {text!r}: an empty list of values")
-    return key.strip(), values
+    return key, values
 
 
 def apply_overrides(cfg: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
