@@ -452,6 +452,39 @@ def test_planner_in_plate_roll_privileged():
     assert info["is_success"], (start, info["orientation_error"])
 
 
+def test_planner_truth_is_the_oracle_planner_inside_a_sensing_env():
+    """``planner={"truth": True}``: a privileged teacher in the env the student observes.
+
+    Its plans are the oracle's (a privileged env's planner, from the same true start, goal and
+    body), not the plans on the estimate and reconstruction that the same env makes without it,
+    and the observation is the sensing one but for the planner's action.
+    """
+    kw = dict(object_set="ellipsoids", goal_max_angle=1.0)
+    plan = {"mode": "open_loop", "horizon_steps": 20}
+    teacher = make_vec_env("rollrl/PlateRoll-v0", 2, seed=3, planner={**plan, "truth": True},
+                           **kw)
+    oracle = make_vec_env("rollrl/PlateRoll-v0", 2, seed=3, planner=plan, privileged=True, **kw)
+    sensing = make_vec_env("rollrl/PlateRoll-v0", 2, seed=3, planner=plan, **kw)
+    obs_t, _, obs_s = teacher.reset(), oracle.reset(), sensing.reset()
+    np.testing.assert_array_equal(teacher.core.physics.state(), oracle.core.physics.state())
+    a_t = teacher.core.planner.action.copy()
+    np.testing.assert_allclose(a_t, oracle.core.planner.action, rtol=0, atol=1e-12)
+    assert np.abs(a_t - sensing.core.planner.action).max() > 1e-3  # the estimate's plan differs
+    np.testing.assert_array_equal(obs_t[:, :-2], obs_s[:, :-2])
+    np.testing.assert_allclose(obs_t[:, -2:], a_t, atol=1e-6)
+    done = np.zeros(2, bool)
+    for _ in range(60):  # executed, the teacher's plans solve both episodes
+        obs_t, _, dones, infos = teacher.step(obs_t[:, -2:].copy())
+        for i in np.flatnonzero(dones & ~done):
+            assert infos[i]["is_success"], infos[i]["orientation_error"]
+        done |= dones
+        if done.all():
+            break
+    assert done.all()
+    with pytest.raises(InvalidInputError, match="planner truth"):
+        make_vec_env("rollrl/PlateRoll-v0", 1, planner={"truth": "yes"})
+
+
 def test_clock_features_are_the_phase_of_the_step():
     env = gym.make("rollrl/PlateRoll-v0", clock_periods=[8, 20])
     sl = env.unwrapped.core.layout.slices["clock"]

@@ -84,3 +84,31 @@ def test_imitation_config_is_validated(tmp_path):
     path.write_text(f"inherit: {CONFIGS / 'plateball.yaml'}\nimitation: {{demo_steps: -1}}\n")
     with pytest.raises(ConfigError, match=r"imitation\.demo_steps must be ≥ 0"):
         load_config(path)
+
+
+def test_demonstrations_are_drawn_with_the_imitation_env_arguments(small):
+    from rollrl.envs import make_vec_env
+    from rollrl.training.imitation import DEMO_SEED_OFFSET
+
+    cfg = small.replace(imitation=dataclasses.replace(small.imitation, demo_steps=8,
+                                                      env={"goal_max_angle": 0.3}))
+    demos = collect_demonstrations(cfg, seed=0)
+    first = {angle: make_vec_env(small.env.id, 8, seed=DEMO_SEED_OFFSET,
+                                 **{**small.env.kwargs, "goal_max_angle": angle}).reset()
+             for angle in (0.3, 1.0)}
+    np.testing.assert_allclose(demos["obs"], first[0.3], atol=1e-6)
+    assert np.abs(demos["obs"] - first[1.0]).max() > 0.1  # the training env's would differ
+
+
+def test_imitation_env_is_validated(tmp_path):
+    path = tmp_path / "c.yaml"
+    base = f"inherit: {CONFIGS / 'plateball.yaml'}\n"
+    for env, message in (("{planner: shooting}", r"imitation\.env\.planner: set by"),
+                         ("{clock_periods: [8]}", r"imitation\.env .* changes the observation"),
+                         ("{goal_max_angel: 1}", r"imitation\.env / imitation\.planner .*"
+                                                 r"goal_max_angel")):
+        path.write_text(base + f"imitation: {{demo_steps: 10, env: {env}}}\n")
+        with pytest.raises(ConfigError, match=message):
+            load_config(path)
+    path.write_text(base + "imitation: {demo_steps: 10, env: {goal_max_angle: 0.5}}\n")
+    assert load_config(path).imitation.env == {"goal_max_angle": 0.5}

@@ -398,10 +398,12 @@ class RollingCore:
         self.prev_position_error[rows] = self._position_error(rows)
         self.episode[rows] += np.uint64(1)
         if self.planner is not None:
-            self.planner.reset(rows, self.estimated_state(rows),
-                               [self.planner_goal(int(r)) for r in rows],
-                               [self.planner_model(int(r)) for r in rows])
-            self.planner.act(rows, self.estimated_state(rows))
+            truth = self.planner.config.truth
+            states = self._planner_state(rows)
+            self.planner.reset(rows, states,
+                               [self.planner_goal(int(r), truth=truth) for r in rows],
+                               [self.planner_model(int(r), truth=truth) for r in rows])
+            self.planner.act(rows, states)
 
     def _spin_episodes(self, key, ep, obj, free, R0, R_goal):
         """(R₀, R_g) with the spin episodes of TaskConfig.spin_fraction drawn in (its doc).
@@ -620,7 +622,7 @@ class RollingCore:
         terminated = success | singular
         truncated = (self.t >= task.max_steps) & ~terminated
         if self.planner is not None:
-            self.planner.act(np.arange(self.num_envs), self.estimated_state())
+            self.planner.act(np.arange(self.num_envs), self._planner_state())
         info = self.info(success, singular, terms, pos_err)
         return reward, terminated, truncated, info
 
@@ -709,26 +711,36 @@ class RollingCore:
             x[:, 9:12] = pose.o
         return x if rows is None else x[np.asarray(rows)]
 
-    def planner_goal(self, row: int):
-        """The planning goal of sub-env ``row``, in the frame of :meth:`estimated_state`."""
-        R = self.R_goal[row] if self.sensing is None else self.goal_rotation[row]
+    def _planner_state(self, rows=None) -> np.ndarray:
+        """The in-env planner's x [k, 17]: the truth with ``PlannerConfig.truth``, else x̂."""
+        if not self.planner.config.truth:
+            return self.estimated_state(rows)
+        x = self.physics.state()
+        return x if rows is None else x[np.asarray(rows)]
+
+    def planner_goal(self, row: int, truth: bool = False):
+        """The planning goal of sub-env ``row``, in the frame of :meth:`estimated_state`.
+
+        ``truth``: in the world frame of the true state instead (a privileged planner).
+        """
+        R = self.R_goal[row] if self.sensing is None or truth else self.goal_rotation[row]
         if self.task.position_goal:
             return OrientationContactGoal(R, self.goal_xy[row], self.task.length_scale)
         return OrientationGoal(R)
 
-    def planner_model(self, row: int):
+    def planner_model(self, row: int, truth: bool = False):
         """The kinematic model the planner uses for sub-env ``row``.
 
-        The plate–ball's own model; the true surface with privileged observations (an oracle);
-        otherwise the current reconstruction, if it exists and is convex, else a sphere of the
-        mean sample radius.
+        The plate–ball's own model; the true surface with privileged observations or ``truth``
+        (an oracle); otherwise the current reconstruction, if it exists and is convex, else a
+        sphere of the mean sample radius.
         """
         from rollrl.kinematics.plates import PlateBall, Plates
 
         system = getattr(self.physics, "system", None)
         if isinstance(system, PlateBall):
             return system
-        if self.sensing is None:
+        if self.sensing is None or truth:
             return _plates_for(self.objects[self.physics.object_index[row]].surface)
         return Plates(self.sensing.surface(row))
 

@@ -68,8 +68,14 @@ class PlannerConfig:
     """Planner tolerance on |r| (rad); None: a tenth of the env's success threshold."""
     seed: int = 0
     """Seed of the planner's random initial guess and perturbations."""
+    truth: bool = False
+    """Plan from the true state with the true body, whatever the env observes (a privileged
+    teacher: demonstrations for imitation of the true-shape planner, or a diagnosis); off, the
+    planner sees what the agent sees (the estimate and the reconstruction)."""
 
     def __post_init__(self):
+        if not isinstance(self.truth, bool):
+            raise InvalidInputError(f"planner truth must be true or false, got {self.truth!r}")
         if self.method not in METHODS:
             raise InvalidInputError(f"planner method must be one of {METHODS}, got "
                                     f"{self.method!r}")

@@ -256,7 +256,11 @@ class ImitationConfig:
     n_envs: int = 64
     """Sub-envs collecting demonstrations."""
     planner: dict[str, Any] = field(default_factory=lambda: {"method": "continuation"})
-    """The demonstrating planner: fields of rollrl.envs.PlannerConfig."""
+    """The demonstrating planner: fields of rollrl.envs.PlannerConfig (``truth: true`` for the
+    true-shape planner as a privileged teacher)."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Env arguments that differ in the demonstrations only (e.g. ``hard_weight``: where the
+    demonstrations are drawn); over ``env.kwargs``; the observation layout must not change."""
     epochs: int = 20
     """Passes over the demonstrations."""
     batch_size: int = 256
@@ -511,6 +515,8 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
     if cfg.policy.asymmetric and cfg.policy.recurrent:
         raise _Invalid("policy.asymmetric with policy.recurrent: the asymmetric actor–critic is "
                        "feed-forward only (set one of them false)")
+    if cfg.imitation.demo_steps:
+        _check_demo_env(cfg)
     if cfg.imitation.demo_steps and cfg.policy.recurrent:
         raise _Invalid(
             "imitation.demo_steps with policy.recurrent: imitation clones a feed-forward policy "
@@ -523,6 +529,41 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
     for i, name in enumerate(cfg.eval.compare):
         _check(name in CONTENDERS, f"eval.compare[{i}]", f"one of {', '.join(CONTENDERS)}",
                name)
+
+
+def demo_env_kwargs(cfg: ExperimentConfig) -> dict[str, Any]:
+    """The env arguments of the imitation demonstrations.
+
+    ``env.kwargs`` with ``imitation.env`` over them, the demonstrating planner and no residual.
+    """
+    return {**cfg.env.kwargs, **cfg.imitation.env, "planner": dict(cfg.imitation.planner),
+            "residual": False}
+
+
+def _check_demo_env(cfg: ExperimentConfig) -> None:
+    """The demonstrations' env builds and observes what the training env observes (+ a*)."""
+    from rollrl.envs import make_vec_env
+    from rollrl.errors import RollrlError as _Error
+
+    for key in ("planner", "residual"):
+        if key in cfg.imitation.env:
+            raise _Invalid(f"imitation.env.{key}: set by the imitation itself (use "
+                           "imitation.planner), remove it from imitation.env")
+    try:
+        demo = make_vec_env(cfg.env.id, 1, seed=0, **demo_env_kwargs(cfg))
+        plain = make_vec_env(cfg.env.id, 1, seed=0, **cfg.env.kwargs)
+    except (_Error, TypeError, ValueError) as exc:
+        raise _Invalid(f"imitation.env / imitation.planner ({cfg.env.id}): {exc}") from None
+    try:
+        n_demo, n_plain = demo.observation_space.shape[0], plain.observation_space.shape[0]
+    finally:
+        demo.close()
+        plain.close()
+    if n_demo != n_plain + 2:
+        raise _Invalid(
+            f"imitation.env {cfg.imitation.env!r} changes the observation ({n_plain} entries "
+            f"in training, {n_demo - 2} in the demonstrations): keep the observed fields alike"
+        )
 
 
 def validate_config(cfg: ExperimentConfig, *, source: str = "config") -> ExperimentConfig:

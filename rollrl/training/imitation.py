@@ -5,7 +5,10 @@ a* the planner's action (``info["planner_action"]``, docs/design.md §3.8), μ_�
 policy's Gaussian, V_φ(o) the value, G the discounted return of the demonstration from o.
 
 1. Demonstrations: ``demo_steps`` env steps of the env *with* ``planner=...`` (the same env
-   arguments otherwise, a seed stream training never uses), executing a*.  Its observation is
+   arguments otherwise, but for ``imitation.env``; a seed stream training never uses),
+   executing a*.  With ``planner: {truth: true}`` the teacher plans from the true state with
+   the true body (privileged) while o stays what the agent observes: the student learns to act
+   from sensing what the true-shape planner does.  Its observation is
    the training observation followed by a* (the env appends ``planner_action`` last), so o is
    the observation without its last two entries.
 2. The running observation normalization of the training env is updated with the demo
@@ -22,14 +25,12 @@ Written here rather than taken from a library: SB3 has no behaviour cloning, and
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from rollrl.training.config import ExperimentConfig
+from rollrl.training.config import ExperimentConfig, demo_env_kwargs
 
 __all__ = ["DEMO_SEED_OFFSET", "collect_demonstrations", "discounted_returns", "pretrain"]
 
@@ -65,8 +66,8 @@ def collect_demonstrations(cfg: ExperimentConfig, seed: int) -> dict[str, np.nda
 
     im = cfg.imitation
     n_envs = min(im.n_envs, im.demo_steps)
-    config = replace(cfg.env.config, planner=dict(im.planner), residual=False)
-    venv = make_vec_env(cfg.env.id, n_envs, seed=seed + DEMO_SEED_OFFSET, config=config)
+    venv = make_vec_env(cfg.env.id, n_envs, seed=seed + DEMO_SEED_OFFSET,
+                        **demo_env_kwargs(cfg))
     T = -(-im.demo_steps // n_envs)
     obs_buf = np.zeros((T, n_envs, venv.observation_space.shape[0] - 2), np.float32)
     act_buf = np.zeros((T, n_envs, 2), np.float32)
