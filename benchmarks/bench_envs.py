@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/bench_envs.py [--seconds 2] [--json FILE] [--quick] [--general]
       [--objects mixed|wide] [--config configs/plateroll.yaml] [--baseline DIR]
+      [--before-threads 1]
 
 Rows (env-steps per second, random actions in [−1, 1]², auto-reset included):
 
@@ -36,6 +37,8 @@ Before/after in one run (``--general --baseline DIR``): DIR is a checkout of the
 against (e.g. ``git archive <commit> | tar -x -C DIR``); the general-bodies table is measured
 for DIR's ``rollrl`` and for this one in alternating subprocesses (``PYTHONPATH``), one window
 each per round, best of ``--repeats`` rounds, and printed with the ratio after/before.
+``--before-threads N`` runs the "before" with ``ROLLRL_THREADS=N`` (on this checkout unless
+``--baseline`` is given): the control step's threads against one.
 """
 
 from __future__ import annotations
@@ -198,11 +201,17 @@ def general_bodies(seconds: float, repeats: int, objects: str | None = None,
     return out
 
 
-def before_after(baseline: str, seconds: float, repeats: int, objects: str | None,
-                 config: str | None = None) -> dict:
-    """The general-bodies table of ``baseline``'s code and of this one, alternating (module doc)."""
+def before_after(baseline: str | None, seconds: float, repeats: int, objects: str | None,
+                 config: str | None = None, before_threads: int | None = None) -> dict:
+    """The general-bodies table of ``baseline``'s code and of this one, alternating (module doc).
+
+    ``before_threads``: the "before" runs with ``ROLLRL_THREADS`` set to it (``baseline`` None:
+    this checkout), e.g. 1 against the default's threads.
+    """
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    codes = {"before": os.path.abspath(baseline), "after": here}
+    codes = {"before": os.path.abspath(baseline) if baseline else here, "after": here}
+    extra = {"before": {} if before_threads is None else {"ROLLRL_THREADS": str(before_threads)},
+             "after": {}}
     runs: dict[str, list[dict]] = {k: [] for k in codes}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):
@@ -213,7 +222,7 @@ def before_after(baseline: str, seconds: float, repeats: int, objects: str | Non
                      "--seconds", str(seconds), "--repeats", "1", "--json", out,
                      *(["--objects", objects] if objects else []),
                      *(["--config", os.path.abspath(config)] if config else [])],
-                    env={**os.environ, "PYTHONPATH": path}, check=True,
+                    env={**os.environ, "PYTHONPATH": path, **extra[tag]}, check=True,
                 )
                 with open(out) as fh:
                     runs[tag].append(json.load(fh)["general"])
@@ -227,7 +236,8 @@ def before_after(baseline: str, seconds: float, repeats: int, objects: str | Non
                      "fixed_ms": step["128"] - 128 * per_env, "per_env_us": 1e3 * per_env}
     b, a = best["before"], best["after"]
     print(f"PlateRoll (sensing) on {runs['after'][0]['objects']!r}, env-steps/s (best of "
-          f"{repeats} alternating rounds); before = {codes['before']}")
+          f"{repeats} alternating rounds); before = {codes['before']}"
+          + (f" on ROLLRL_THREADS={before_threads}" if before_threads is not None else ""))
     header = f"{'':<22}{'before':>12}{'after':>12}{'after/before':>14}"
     print(header)
     print("-" * len(header))
@@ -258,13 +268,16 @@ def main() -> None:
                         help="PlateRoll's object set (--general; default mixed)")
     parser.add_argument("--config", help="--general: PlateRoll with a training config's env kwargs")
     parser.add_argument("--baseline", help="with --general: a checkout to compare against")
+    parser.add_argument("--before-threads", type=int, default=None,
+                        help="with --general: run the baseline (default: this checkout) with "
+                             "ROLLRL_THREADS set to this, e.g. 1")
     parser.add_argument("--quiet", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     seconds, repeats = (0.3, 1) if args.quick else (args.seconds, args.repeats)
     results = {}
-    if args.general and args.baseline:
+    if args.general and (args.baseline or args.before_threads is not None):
         results["before_after"] = before_after(args.baseline, seconds, repeats, args.objects,
-                                               args.config)
+                                               args.config, args.before_threads)
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(results, fh, indent=2)
@@ -273,7 +286,10 @@ def main() -> None:
         results["general"] = general_bodies(seconds, repeats, args.objects, args.quiet,
                                             args.config)
         if not args.quiet:
-            print("env-steps/s, one thread; best of", repeats, "windows of", seconds, "s")
+            from rollrl.geometry import compiled
+
+            print(f"env-steps/s, one BLAS thread, control step on {compiled.THREADS} "
+                  f"thread(s) (ROLLRL_THREADS); best of {repeats} windows of {seconds} s")
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(results, fh, indent=2)

@@ -20,6 +20,7 @@ pytest.importorskip("numba")
 
 from rollrl.envs import make_vec_env
 from rollrl.envs.objects import object_set
+from rollrl.errors import InvalidInputError
 from rollrl.geometry import compiled
 from rollrl.geometry.charts import angle_between
 from rollrl.geometry.harmonics import real_sph_harm
@@ -626,6 +627,39 @@ def test_seeded_headline_rollouts_are_identical():
     a, b = _headline_rollout(12, 8), _headline_rollout(12, 8)
     for u, v in zip(a, b, strict=True):
         np.testing.assert_array_equal(u, v)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"singular_ratio": 0.6, "max_steps": 15}])
+def test_compiled_control_step_is_the_same_on_any_number_of_threads(monkeypatch, kwargs):
+    """The control step's row chunks (``compiled.map_row_chunks``) on 1 or 3 threads, bit for bit.
+
+    40 rows are 3 chunks (16, 16, 8); with the singularity threshold of 0.6 rows are held (the
+    kernel's re-query of a chunk's contacts) and episodes reset within the run.
+    """
+    from rollrl.kinematics import plates
+
+    runs = []
+    for threads in (1, 3):
+        monkeypatch.setattr(compiled, "THREADS", threads)
+        plates.KERNEL_COUNTS.clear()
+        runs.append(_headline_rollout(20, 40, **kwargs))
+        assert plates.KERNEL_COUNTS["period_calls"] == 200
+    if kwargs:
+        assert runs[0][4].any()
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_row_chunks_cover_the_rows_in_order(monkeypatch):
+    monkeypatch.setattr(compiled, "THREADS", 2)
+    assert compiled.map_row_chunks(lambda lo, hi: (lo, hi), 40) == [(0, 16), (16, 32), (32, 40)]
+    assert compiled.map_row_chunks(lambda lo, hi: (lo, hi), 5) == [(0, 5)]
+    for text in ("0", "two", "-1"):
+        monkeypatch.setenv("ROLLRL_THREADS", text)
+        with pytest.raises(InvalidInputError, match="ROLLRL_THREADS must be a whole number ≥ 1"):
+            compiled._threads_from_env()
+    monkeypatch.setenv("ROLLRL_THREADS", "3")
+    assert compiled._threads_from_env() == 3
 
 
 def test_controlled_period_holds_a_row_at_the_end_like_numpy(monkeypatch):

@@ -30,7 +30,9 @@ checks and an error path whose message formatting compiles a dozen string functi
 copies are written as loops, iterates swap their scratch arrays.
 
 Selection: :data:`ENABLED` (from the environment variable ``ROLLRL_COMPILED``; ``0`` selects
-the pure-numpy reference path everywhere).  The kernels compile on first use and are cached on
+the pure-numpy reference path everywhere); the compiled control step runs its row chunks on
+:data:`THREADS` threads (``ROLLRL_THREADS``, default the usable cores; the result is the same
+on any number).  The kernels compile on first use and are cached on
 disk (``cache=True``), so later processes and subprocess workers load them in well under a
 second.
 """
@@ -44,6 +46,7 @@ import warnings
 
 import numpy as np
 
+from rollrl.errors import InvalidInputError
 from rollrl.geometry.harmonics import _tables
 
 try:
@@ -55,6 +58,52 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps a br
 
 ENABLED = numba is not None and os.environ.get("ROLLRL_COMPILED", "1") != "0"
 """Whether the compiled kernels serve the hot path (``ROLLRL_COMPILED=0``: the numpy path)."""
+
+
+def _threads_from_env() -> int:
+    text = os.environ.get("ROLLRL_THREADS")
+    if text is None:
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InvalidInputError(f"the environment variable ROLLRL_THREADS must be a whole "
+                                f"number ≥ 1, got {text!r}")
+    return n
+
+
+THREADS = _threads_from_env()
+"""Threads that run the row chunks of the compiled control step (:func:`map_row_chunks`;
+``ROLLRL_THREADS``, default: the cores this process may use)."""
+
+CHUNK_ROWS = 16
+"""Rows per chunk of :func:`map_row_chunks`: fixed, so that a result does not depend on how
+many threads computed it."""
+
+_POOL = None
+
+
+def map_row_chunks(fn, n_rows: int) -> list:
+    """[fn(lo, hi) for each chunk of CHUNK_ROWS consecutive rows], on THREADS threads.
+
+    For kernels that release the GIL (``nogil``) and whose rows are independent: each chunk
+    reads and writes only its own rows, so the chunks may run in any order and at once.  Why
+    threads and not ``numba.prange``: the kernels hand a whole call back to the numpy path when
+    a row needs it, which a parallel loop cannot return from, and chunks of a fixed size keep
+    the result independent of the thread count (the chunk is what the kernel sees).
+    """
+    global _POOL
+    bounds = [(lo, min(lo + CHUNK_ROWS, n_rows)) for lo in range(0, n_rows, CHUNK_ROWS)]
+    if THREADS == 1 or len(bounds) == 1:
+        return [fn(lo, hi) for lo, hi in bounds]
+    if _POOL is None or _POOL._max_workers != THREADS:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(THREADS, thread_name_prefix="rollrl-rows")
+    return list(_POOL.map(lambda b: fn(*b), bounds))
 
 _POLE_MARGIN = 1e-3
 """A row whose iterate comes within this of a pole is given up (the generic solve takes it)."""

@@ -363,10 +363,19 @@ class Plates(DriftlessSystem):
         out, c_top, c_bot = np.empty_like(x), np.empty((B, 3)), np.empty((B, 3))
         steps, status = np.zeros(B, dtype=np.int64), np.zeros(B, dtype=np.int8)
         saved = surface.save_slots()
-        rounds = _plates_period(x, u, float(dt), apriori, n_pri, h_next, float(h_min),
-                                float(h_max), float(tolerance), flag, self.min_gap_ratio,
-                                float(hold_ratio), *surface.kernel_support(), out, c_top, c_bot,
-                                steps, status)
+        support = surface.kernel_support()  # assignment [B], 7 per-body, 7 slots [B, …], rest
+        assignment, bodies, slots, rest = support[0], support[1:8], support[8:15], support[15:]
+
+        def chunk(lo, hi):  # rows lo:hi as a batch of their own (views: written in place)
+            r = slice(lo, hi)
+            return _plates_period(
+                x[r], u[r], float(dt), apriori[r], n_pri[r], h_next[r], float(h_min),
+                float(h_max), float(tolerance), flag[r], self.min_gap_ratio, float(hold_ratio),
+                assignment[r], *bodies, *(a[r] for a in slots), *rest, out[r], c_top[r],
+                c_bot[r], steps[r], status[r])
+
+        chunk_rounds = compiled.map_row_chunks(chunk, B)
+        rounds = -1 if min(chunk_rounds) < 0 else max(chunk_rounds)
         KERNEL_COUNTS["period_calls"] += 1
         if rounds < 0:
             surface.restore_slots(saved)
@@ -723,7 +732,9 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
     ``hold_ratio`` of the plates at the end flags a row, which then keeps its state before
     its last accepted step).  Outputs: x_out [B, 17], the contacts at the end c_top, c_bot
     [B, 3] (each row's queries of n, then −n, as :meth:`Plates.contacts`; again for every row
-    at the held states when a row was held, as the numpy path), steps [B] (accepted steps).
+    at the held states when a row was held, as the numpy path does for its batch), steps [B]
+    (accepted steps).  :meth:`Plates.controlled_period` calls it on chunks of
+    ``compiled.CHUNK_ROWS`` rows (:func:`~rollrl.geometry.compiled.map_row_chunks`).
     Each row makes the numpy path's support queries in its order (rows are independent: each
     reads and writes its own slots).
 
