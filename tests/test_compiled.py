@@ -660,6 +660,21 @@ def test_row_chunks_cover_the_rows_in_order(monkeypatch):
             compiled._threads_from_env()
     monkeypatch.setenv("ROLLRL_THREADS", "3")
     assert compiled._threads_from_env() == 3
+    # A forked child starts its own pool (the parent's threads do not exist there).
+    compiled.map_row_chunks(lambda lo, hi: hi, 40)
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        os.write(write, bytes(compiled.map_row_chunks(lambda lo, hi: hi, 40)))
+        os._exit(0)
+    import select
+    import signal
+
+    ready = select.select([read], [], [], 20)[0]
+    if not ready:  # the child hangs on the parent's dead pool
+        os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    assert ready and os.read(read, 3) == bytes([16, 32, 40])
 
 
 def test_controlled_period_holds_a_row_at_the_end_like_numpy(monkeypatch):

@@ -86,6 +86,15 @@ many threads computed it."""
 _POOL = None
 
 
+def _forget_pool() -> None:  # a forked child has none of the parent's threads: start afresh
+    global _POOL
+    _POOL = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
 def map_row_chunks(fn, n_rows: int) -> list:
     """[fn(lo, hi) for each chunk of CHUNK_ROWS consecutive rows], on THREADS threads.
 
