@@ -220,6 +220,13 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   ev.contender("ablations/plateroll-lift-seed0", e + "-200", deterministic=True)),
         _full_row("headline + asymmetric critic (`plateroll_asym.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-asym-seed0", e + "-200", deterministic=True)),
+        _full_row("imitation of the true-shape planner, then PPO (`plateroll_imitation.yaml`, "
+                  "seed 0; 200 episodes)",
+                  ev.contender("ablations/plateroll-imitation-seed0", e + "-200",
+                               deterministic=True)),
+        _full_row("its control, σ₀ = e⁻¹ (`plateroll_lowstd.yaml`, seed 0; 200 episodes)",
+                  ev.contender("ablations/plateroll-lowstd-seed0", e + "-200",
+                               deterministic=True)),
     ])
 
 
@@ -385,6 +392,11 @@ _PLATEROLL_WIDE = (
     ("diagnosis: the headline + the *true* body's shape in the world frame, the rest sensing "
      "(`world_shape_truth`)", "`plateroll_world_truth.yaml`", "2 M",
      {s: f"ablations/plateroll-world-truth-seed{s}" for s in (0, 1, 2)}),
+    ("imitation of the true-shape planner (a privileged teacher, 40 k steps), then PPO "
+     "(σ₀ = e⁻¹)", "`plateroll_imitation.yaml`", "2 M",
+     {s: f"ablations/plateroll-imitation-seed{s}" for s in (0, 1, 2)}),
+    ("its control: the headline with σ₀ = e⁻¹, no imitation", "`plateroll_lowstd.yaml`", "2 M",
+     {0: "ablations/plateroll-lowstd-seed0"}),
 )
 
 
