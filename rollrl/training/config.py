@@ -510,13 +510,14 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
                 f"curriculum.field {cfg.curriculum.field!r}: {cfg.env.id} has no task to "
                 "schedule (only the rolling envs do)"
             )
+        n_obs = venv.observation_space.shape[0]
     finally:
         venv.close()
     if cfg.policy.asymmetric and cfg.policy.recurrent:
         raise _Invalid("policy.asymmetric with policy.recurrent: the asymmetric actor–critic is "
                        "feed-forward only (set one of them false)")
     if cfg.imitation.demo_steps:
-        _check_demo_env(cfg)
+        _check_demo_env(cfg, n_obs)
     if cfg.imitation.demo_steps and cfg.policy.recurrent:
         raise _Invalid(
             "imitation.demo_steps with policy.recurrent: imitation clones a feed-forward policy "
@@ -540,8 +541,8 @@ def demo_env_kwargs(cfg: ExperimentConfig) -> dict[str, Any]:
             "residual": False}
 
 
-def _check_demo_env(cfg: ExperimentConfig) -> None:
-    """The demonstrations' env builds and observes what the training env observes (+ a*)."""
+def _check_demo_env(cfg: ExperimentConfig, n_plain: int) -> None:
+    """The demonstrations' env builds and observes the training env's n_plain entries + a*."""
     from rollrl.envs import make_vec_env
     from rollrl.errors import RollrlError as _Error
 
@@ -551,14 +552,10 @@ def _check_demo_env(cfg: ExperimentConfig) -> None:
                            "imitation.planner), remove it from imitation.env")
     try:
         demo = make_vec_env(cfg.env.id, 1, seed=0, **demo_env_kwargs(cfg))
-        plain = make_vec_env(cfg.env.id, 1, seed=0, **cfg.env.kwargs)
     except (_Error, TypeError, ValueError) as exc:
         raise _Invalid(f"imitation.env / imitation.planner ({cfg.env.id}): {exc}") from None
-    try:
-        n_demo, n_plain = demo.observation_space.shape[0], plain.observation_space.shape[0]
-    finally:
-        demo.close()
-        plain.close()
+    n_demo = demo.observation_space.shape[0]
+    demo.close()
     if n_demo != n_plain + 2:
         raise _Invalid(
             f"imitation.env {cfg.imitation.env!r} changes the observation ({n_plain} entries "
