@@ -227,6 +227,9 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("its control, σ₀ = e⁻¹ (`plateroll_lowstd.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-lowstd-seed0", e + "-200",
                                deterministic=True)),
+        _full_row("headline with γ = 0.995 (`plateroll_gamma.yaml`, seed 0; 200 episodes)",
+                  ev.contender("ablations/plateroll-gamma-seed0", e + "-200",
+                               deterministic=True)),
     ])
 
 
@@ -397,6 +400,8 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-imitation-seed{s}" for s in (0, 1, 2)}),
     ("its control: the headline with σ₀ = e⁻¹, no imitation", "`plateroll_lowstd.yaml`", "2 M",
      {0: "ablations/plateroll-lowstd-seed0"}),
+    ("the headline with a longer discount horizon (γ = 0.995 instead of 0.98)",
+     "`plateroll_gamma.yaml`", "2 M", {s: f"ablations/plateroll-gamma-seed{s}" for s in (0, 1, 2)}),
 )
 
 
