@@ -108,11 +108,14 @@ def map_row_chunks(fn, n_rows: int) -> list:
     bounds = [(lo, min(lo + CHUNK_ROWS, n_rows)) for lo in range(0, n_rows, CHUNK_ROWS)]
     if THREADS == 1 or len(bounds) == 1:
         return [fn(lo, hi) for lo, hi in bounds]
-    if _POOL is None or _POOL._max_workers != THREADS:
+    if _POOL is None or _POOL[0] != THREADS:  # (threads, executor); THREADS may be reset
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(THREADS, thread_name_prefix="rollrl-rows")
-    return list(_POOL.map(lambda b: fn(*b), bounds))
+        if _POOL is not None:
+            _POOL[1].shutdown(wait=False)
+        _POOL = (THREADS, ThreadPoolExecutor(THREADS, thread_name_prefix="rollrl-rows"))
+    return list(_POOL[1].map(lambda b: fn(*b), bounds))
+
 
 _POLE_MARGIN = 1e-3
 """A row whose iterate comes within this of a pole is given up (the generic solve takes it)."""
