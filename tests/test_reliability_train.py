@@ -294,7 +294,8 @@ def test_resume_of_a_committed_agent_is_an_error_and_touches_nothing(tmp_path):
     [
         ("name: ../../escaped\n", "name must be a plain file name"),
         ("env:\n  kwargs: {radius: -0.03}\n", "radius must be a positive finite number"),
-        ("env:\n  id: rollrl/PlateRollMuJoCo-v0\n  kwargs: {}\n", "has no batched vector env"),
+        ("env:\n  id: rollrl/PlateRollMuJoCo-v0\n  kwargs: {}\n",
+         r"train.n_envs must be ≤ 64 for rollrl/PlateRollMuJoCo-v0"),
         ("ppo:\n  ent_coef: .nan\n", "ppo.ent_coef must be a finite number"),
         ("ppo:\n  max_grad_norm: -1\n", "ppo.max_grad_norm must be > 0"),
         ("eval:\n  suite: nope\n", "eval.suite must be one of"),

@@ -26,7 +26,8 @@ def _write(tmp_path, text, name="c.yaml"):
     return p
 
 
-def test_every_shipped_config_loads():
+def test_every_shipped_config_loads(monkeypatch):
+    monkeypatch.chdir(CONFIGS.parent)  # train.init_from paths are relative to the repo root
     paths = sorted(CONFIGS.glob("*.yaml"))
     assert len(paths) >= 5
     for path in paths:

@@ -56,8 +56,8 @@ def _core(env_id: str, n_envs: int, env_kwargs: dict) -> RollingCore:
     if env_id not in classes:
         raise InvalidInputError(
             f"env_id {env_id!r} has no batched vector env; choose one of {sorted(classes)} "
-            "(for the others, e.g. PlateRollMuJoCo-v0, vectorize single envs with "
-            "stable_baselines3.common.env_util.make_vec_env)"
+            "(for the others, e.g. PlateRollMuJoCo-v0, make_vec_env(..., processes=True) steps "
+            "single envs in worker processes)"
         )
     if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
         raise InvalidInputError(f"n_envs must be an integer ≥ 1, got {n_envs!r}")
@@ -389,18 +389,32 @@ def _is_rolling_env(env_id: str) -> bool:
     return isinstance(cls, type) and issubclass(cls, RollingEnv)
 
 
-def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -> VecEnv:
+def _make_single(env_id: str, **env_kwargs) -> gym.Env:
+    """``gymnasium.make(env_id)`` after registering rollrl's envs (in a worker process too)."""
+    import rollrl  # noqa: F401  (registers the envs in a fresh worker process)
+
+    return gym.make(env_id, **env_kwargs)
+
+
+def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, *, processes: bool = False,
+                 **env_kwargs) -> VecEnv:
     """A batched SB3 ``VecEnv`` of ``n_envs`` sub-envs of ``env_id`` (PPO trains on it directly).
 
     Envs that are not rolling envs (e.g. ``rollrl/PolyRoll-v0``) get SB3's own
     ``make_vec_env``: a ``DummyVecEnv`` of ``gymnasium.make`` instances in ``Monitor``
-    wrappers, sub-env b seeded seed + b.
+    wrappers, sub-env b seeded seed + b.  A rolling env without a batched form
+    (``rollrl/PlateRollMuJoCo-v0``: MuJoCo simulates one gripper per model) is refused unless
+    ``processes`` asks for single envs, one per worker process.
 
     Args:
         env_id: ``"rollrl/PlateBall-v0"``, ``"rollrl/PlateRoll-v0"`` or a registered env
             that is not a rolling env.
         n_envs: number of sub-envs B.
         seed: sub-env b is seeded seed + b (like SB3's ``make_vec_env``); None: random.
+        processes: for an env without a batched form, B single envs in SB3's
+            ``SubprocVecEnv`` (one ``forkserver`` worker process each; B = 1: a ``DummyVecEnv``
+            in this process), ``Monitor``-wrapped and seeded as above.  Ignored for envs that
+            have a batched form.
         **env_kwargs: the env's keyword arguments (as for ``gymnasium.make``).
 
     Example:
@@ -408,13 +422,23 @@ def make_vec_env(env_id: str, n_envs: int, seed: int | None = 0, **env_kwargs) -
         >>> venv.reset().shape
         (4, 8)
     """
-    if not _is_rolling_env(env_id):
-        from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    single = env_id not in ENV_CLASSES and env_id in gym.registry and (
+        processes or not _is_rolling_env(env_id))
+    if single:
+        import functools
 
+        from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+        n = integer("n_envs", n_envs, 1)
         # SB3 asks for render_mode="rgb_array" unless told: pass the env's own default.
         kwargs = {"render_mode": None, **env_kwargs}
-        return sb3_make_vec_env(env_id, integer("n_envs", n_envs, 1), seed=seed,
-                                env_kwargs=kwargs)
+        if processes and n > 1:
+            return sb3_make_vec_env(functools.partial(_make_single, env_id), n, seed=seed,
+                                    env_kwargs=kwargs, vec_env_cls=SubprocVecEnv,
+                                    vec_env_kwargs={"start_method": "forkserver"})
+        return sb3_make_vec_env(env_id, n, seed=seed, env_kwargs=kwargs,
+                                vec_env_cls=DummyVecEnv)
     return RollingVecEnv(_core(env_id, n_envs, env_kwargs), seed, env_id,
                          env_kwargs.get("render_mode"), env_kwargs.get("render_index", 0))
 

@@ -159,7 +159,8 @@ _PLATE_TASK = tuple(f"task.{name}" for name in ("dt", "max_speed", "goal_max_ang
 _PLATEBALL_PINNED = (*_PLATE_TASK, "radius")
 _OBJECTS = ("objects.object_set", "objects.objects_per_family", "objects.hard_weight",
             "objects.objects")
-_PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split")
+# The backend too: an agent fine-tuned in MuJoCo runs the analytic suites analytically.
+_PLATEROLL_PINNED = (*_PLATE_TASK, *_OBJECTS, "objects.split", "physics.backend")
 
 
 def _ball(**task) -> PlateBallConfig:
@@ -239,7 +240,7 @@ SUITES: dict[str, Suite] = {
             "plateroll-mujoco-test",
             "rollrl/PlateRollMuJoCo-v0",
             _roll(_MUJOCO, split="test"),
-            (*_PLATEROLL_PINNED, "physics.backend"),
+            _PLATEROLL_PINNED,
             50,
             2001,
             "plateroll-test's first tasks in MuJoCo physics (same spaces: PlateRoll agents run)",
@@ -270,6 +271,7 @@ SUITES: dict[str, Suite] = {
 COMPATIBLE_ENVS = {
     "rollrl/PlateBall-v0": ("rollrl/PlateBall-v0",),
     "rollrl/PlateRoll-v0": ("rollrl/PlateRoll-v0", "rollrl/PlateRollMuJoCo-v0"),
+    "rollrl/PlateRollMuJoCo-v0": ("rollrl/PlateRollMuJoCo-v0", "rollrl/PlateRoll-v0"),
 }
 
 

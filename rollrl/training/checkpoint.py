@@ -124,7 +124,7 @@ def _build_agent(run: Path, cfg_path: Path, state: dict, weights: Path,
         raise RunError(f"{cfg_path}: unreadable config: {exc}") from exc
     from rollrl.envs import make_vec_env
 
-    venv = make_vec_env(cfg.env.id, 1, seed=0, config=cfg.env.config)
+    venv = make_vec_env(cfg.env.id, 1, seed=0, processes=True, config=cfg.env.config)
     with warnings.catch_warnings():  # an inference-only model: its rollout sizes do not matter
         warnings.simplefilter("ignore", UserWarning)
         model = build_model(cfg, venv, None)

@@ -170,6 +170,9 @@ class PPOConfig:
         _check(self.max_grad_norm > 0, "ppo.max_grad_norm", "> 0", self.max_grad_norm)
 
 
+MAX_PROCESS_ENVS = 64
+"""Most sub-envs of an env without a batched form (one worker process each)."""
+
 MAX_SEED = 2**32 - 1
 """Largest seed: NumPy's global generator (seeded by SB3) takes 32-bit seeds."""
 
@@ -193,6 +196,13 @@ class TrainConfig:
     """Running mean/std normalization of observations (VecNormalize); saved with the model."""
     torch_threads: int = 1
     """torch.set_num_threads during training (1 keeps CPU learning curves reproducible)."""
+    init_from: str = ""
+    """A finished run folder (e.g. a committed agent, ``checkpoints/plateroll-seed0``) whose
+    final policy (actor, critic and exploration noise) and observation statistics start this
+    run instead of a fresh network: fine-tuning, e.g. in ``rollrl/PlateRollMuJoCo-v0``.  Its
+    network (the ``policy`` section) and observation must be this config's; the optimizer
+    starts afresh.  A path relative to the working directory (the repository root for the
+    shipped configs, as for ``eval.py --checkpoint``); "" (the default): a fresh network."""
 
     def __post_init__(self):
         _check(self.total_timesteps >= 1, "train.total_timesteps", "≥ 1", self.total_timesteps)
@@ -202,6 +212,8 @@ class TrainConfig:
         _check(self.eval_episodes >= 1, "train.eval_episodes", "≥ 1", self.eval_episodes)
         _check(self.checkpoint_every >= 0, "train.checkpoint_every", "≥ 0", self.checkpoint_every)
         _check(self.torch_threads >= 1, "train.torch_threads", "≥ 1", self.torch_threads)
+        _check(isinstance(self.init_from, str), "train.init_from", "a run folder's path (a "
+               "string)", self.init_from)
 
 
 CURRICULUM_FIELDS = ("goal_max_angle", "success_threshold")
@@ -460,15 +472,6 @@ def _check_env_kwargs(env: EnvConfig) -> None:
     except gym.error.Error as exc:
         known = sorted(k for k in gym.registry if k.startswith("rollrl/"))
         raise _Invalid(f"env.id {env.id!r} is not registered (rollrl envs: {known})") from exc
-    from rollrl.envs.vector import ENV_CLASSES, _is_rolling_env
-
-    # train.py steps a rolling env as a batched vector env (others through SB3's vector env).
-    if _is_rolling_env(env.id) and env.id not in ENV_CLASSES:
-        raise _Invalid(
-            f"env.id {env.id!r} has no batched vector env to train on; choose one of "
-            f"{sorted(ENV_CLASSES)} (evaluate a policy in it with eval.py, e.g. the suite "
-            "plateroll-mujoco-test)"
-        )
     entry = spec.entry_point
     cls = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
     if hasattr(cls, "argument_names"):  # rollrl's rolling envs: their typed config's arguments
@@ -491,11 +494,17 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
     from rollrl.errors import RollrlError as _Error
 
     _check_env_kwargs(cfg.env)
+    from rollrl.envs.vector import ENV_CLASSES, _is_rolling_env
+
+    if _is_rolling_env(cfg.env.id) and cfg.env.id not in ENV_CLASSES:
+        _check(cfg.train.n_envs <= MAX_PROCESS_ENVS, "train.n_envs",
+               f"≤ {MAX_PROCESS_ENVS} for {cfg.env.id}, which has no batched form and steps each "
+               "sub-env in its own worker process (e.g. 8)", cfg.train.n_envs)
     rollout = cfg.ppo.n_steps * cfg.train.n_envs
     _check(rollout > 1, "ppo.n_steps × train.n_envs",
            "> 1 (PPO normalizes advantages over a rollout)", rollout)
     try:  # the env's own config objects validate every value (a radius > 0, ...)
-        venv = make_vec_env(cfg.env.id, 1, seed=0, **cfg.env.kwargs)
+        venv = make_vec_env(cfg.env.id, 1, seed=0, processes=True, **cfg.env.kwargs)
     except (_Error, TypeError, ValueError) as exc:
         raise _Invalid(f"env {cfg.env.id} (env.id, env.kwargs): {exc}") from None
     try:
@@ -511,6 +520,8 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
                 "schedule (only the rolling envs do)"
             )
         n_obs = venv.observation_space.shape[0]
+        if cfg.train.init_from:
+            _check_init_from(cfg, venv)
     finally:
         venv.close()
     if cfg.policy.asymmetric and cfg.policy.recurrent:
@@ -530,6 +541,39 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
     for i, name in enumerate(cfg.eval.compare):
         _check(name in CONTENDERS, f"eval.compare[{i}]", f"one of {', '.join(CONTENDERS)}",
                name)
+
+
+def _check_init_from(cfg: ExperimentConfig, venv) -> None:
+    """train.init_from is a finished run whose network and spaces are this config's."""
+    from rollrl.envs import make_vec_env
+
+    run = Path(cfg.train.init_from)
+    where = f"train.init_from {cfg.train.init_from!r}"
+    for name in ("config.yaml", "policy.pt"):
+        if not (run / name).is_file():
+            raise _Invalid(f"{where}: {run / name} does not exist (give a finished run folder, "
+                           "e.g. checkpoints/plateroll-seed0; relative to the working directory)")
+    try:
+        theirs = config_from_dict(yaml.safe_load((run / "config.yaml").read_text()),
+                                  source=str(run / "config.yaml"))
+    except (ConfigError, yaml.YAMLError) as exc:
+        raise _Invalid(f"{where}: its config.yaml is unreadable ({exc})") from None
+    if theirs.policy != cfg.policy:
+        raise _Invalid(f"{where}: its policy {theirs.policy} is not this config's {cfg.policy} "
+                       "(the weights would not fit)")
+    if theirs.train.normalize_observations != cfg.train.normalize_observations:
+        raise _Invalid(f"{where}: train.normalize_observations is "
+                       f"{theirs.train.normalize_observations} there, "
+                       f"{cfg.train.normalize_observations} here")
+    source = make_vec_env(theirs.env.id, 1, seed=0, processes=True, config=theirs.env.config)
+    try:
+        for what in ("observation", "action"):
+            a, b = (getattr(v, f"{what}_space").shape for v in (venv, source))
+            if a != b:
+                raise _Invalid(f"{where}: its {what} space has shape {b}, {cfg.env.id} with "
+                               f"env.kwargs has {a}")
+    finally:
+        source.close()
 
 
 def demo_env_kwargs(cfg: ExperimentConfig) -> dict[str, Any]:

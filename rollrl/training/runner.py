@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import json
 import os
 import platform
@@ -55,7 +56,7 @@ from rollrl.training.config import (
     validate_config,
     with_overrides,
 )
-from rollrl.training.normalization import save_normalization
+from rollrl.training.normalization import load_normalization, save_normalization
 from rollrl.training.runfolder import (
     RunError,
     RunInterrupted,
@@ -118,7 +119,8 @@ def make_training_env(cfg: ExperimentConfig, seed: int, n_envs: int | None = Non
     """The batched vector env of a config, wrapped in VecNormalize if the config asks."""
     from rollrl.envs import make_vec_env
 
-    venv = make_vec_env(cfg.env.id, n_envs or cfg.train.n_envs, seed=seed, **cfg.env.kwargs)
+    venv = make_vec_env(cfg.env.id, n_envs or cfg.train.n_envs, seed=seed, processes=True,
+                        **cfg.env.kwargs)
     if cfg.train.normalize_observations:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
     return venv
@@ -211,9 +213,13 @@ def evaluate_policy_batched(predict, venv: VecEnv, episodes: int) -> dict[str, f
 
 def _evaluation_env(cfg: ExperimentConfig) -> VecEnv:
     """The held-out-goals env of periodic evaluation (raw observations)."""
+    from rollrl.envs.vector import ENV_CLASSES
+
     raw = cfg.replace(train=dataclasses.replace(cfg.train, normalize_observations=False))
+    # An env without a batched form runs a worker process per sub-env: as many as in training.
+    most = 64 if cfg.env.id in ENV_CLASSES else cfg.train.n_envs
     return make_training_env(
-        raw, seed=cfg.train.seed + EVAL_SEED_OFFSET, n_envs=min(64, cfg.train.eval_episodes)
+        raw, seed=cfg.train.seed + EVAL_SEED_OFFSET, n_envs=min(most, cfg.train.eval_episodes)
     )
 
 
@@ -407,6 +413,34 @@ def restart_envs(model: PPO, cfg: ExperimentConfig) -> None:
             pi=tuple(torch.zeros_like(t) for t in lstm.pi),
             vf=tuple(torch.zeros_like(t) for t in lstm.vf),
         )
+
+
+def initialize_from(model: PPO, run: Path) -> dict:
+    """Start ``model`` from a finished run's final policy and observation statistics.
+
+    The policy's state dict (actor, critic, exploration noise) replaces the fresh network's and
+    the run's statistics the VecNormalize env's (they go on updating as in any run); the
+    optimizer, the counters and the RNGs stay the fresh model's.  Returns what metadata.json
+    records: the run folder and the SHA-256 of its policy.pt.
+
+    Raises:
+        RunError: the run is not a finished rollrl run folder, or its weights or statistics do
+            not fit ``model`` (the message names the file).
+    """
+    try:
+        state = torch.load(run / "policy.pt", map_location="cpu", weights_only=True)
+        model.policy.load_state_dict(state)
+    except Exception as exc:  # a missing, corrupt or pickled file, or weights of another shape
+        raise RunError(f"train.init_from {run}: its policy.pt does not load into this run's "
+                       f"network ({type(exc).__name__}: {exc})") from None
+    env = model.get_env()
+    if isinstance(env, VecNormalize):
+        norm = load_normalization(run / "normalization.npz", shape=env.obs_rms.mean.shape)
+        env.obs_rms.mean = norm.mean.astype(np.float64)
+        env.obs_rms.var = norm.var.astype(np.float64)
+        env.obs_rms.count = norm.count
+    digest = hashlib.sha256((run / "policy.pt").read_bytes()).hexdigest()
+    return {"run": str(run), "policy_sha256": digest}
 
 
 def _save_weights(model: PPO, policy_path: Path, norm_path: Path) -> None:
@@ -618,6 +652,9 @@ def _train_in(
             # A placeholder for SB3's check; Checkpoints restarts the envs before it is read.
             model._last_obs = np.zeros((venv.num_envs, *venv.observation_space.shape),
                                        venv.observation_space.dtype)
+        elif cfg.train.init_from:
+            meta["init_from"] = initialize_from(model, Path(cfg.train.init_from))
+            write_atomic(run / "metadata.json", json.dumps(meta, indent=2))
         elif cfg.imitation.demo_steps:
             from rollrl.training.imitation import pretrain
 
