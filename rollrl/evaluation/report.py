@@ -401,7 +401,7 @@ _PLATEROLL_WIDE = (
     ("its control: the headline with σ₀ = e⁻¹, no imitation", "`plateroll_lowstd.yaml`", "2 M",
      {0: "ablations/plateroll-lowstd-seed0"}),
     ("the headline with a longer discount horizon (γ = 0.995 instead of 0.98)",
-     "`plateroll_gamma.yaml`", "2 M", {s: f"ablations/plateroll-gamma-seed{s}" for s in range(4)}),
+     "`plateroll_gamma.yaml`", "2 M", {s: f"ablations/plateroll-gamma-seed{s}" for s in range(6)}),
 )
 
 
