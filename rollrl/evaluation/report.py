@@ -230,6 +230,15 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("headline with γ = 0.995 (`plateroll_gamma.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-gamma-seed0", e + "-200",
                                deterministic=True)),
+        _full_row("headline agent (`plateroll.yaml`, seed 0; 200 episodes)",
+                  ev.contender("plateroll-seed0", e + "-200", deterministic=True)),
+        _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",
+                  ev.contender("ablations/plateroll-mujoco-seed0", e + "-200",
+                               deterministic=True)),
+        _full_row("it fine-tuned in MuJoCo at lr 3e-4, lost contact costing 10, 300 k steps "
+                  "(`plateroll_mujoco_penalty.yaml`; 200 episodes)",
+                  ev.contender("ablations/plateroll-mujoco-penalty-seed0", e + "-200",
+                               deterministic=True)),
     ])
 
 
