@@ -239,6 +239,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   "(`plateroll_mujoco_penalty.yaml`; 200 episodes)",
                   ev.contender("ablations/plateroll-mujoco-penalty-seed0", e + "-200",
                                deterministic=True)),
+        _full_row("the same with hard bodies 4× as often, 200 k steps "
+                  "(`plateroll_mujoco_hard.yaml`; 200 episodes)",
+                  ev.contender("ablations/plateroll-mujoco-hard-seed0", e + "-200",
+                               deterministic=True)),
     ])
 
 
