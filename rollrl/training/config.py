@@ -546,6 +546,7 @@ def _check_runnable(cfg: ExperimentConfig) -> None:
 def _check_init_from(cfg: ExperimentConfig, venv) -> None:
     """train.init_from is a finished run whose network and spaces are this config's."""
     from rollrl.envs import make_vec_env
+    from rollrl.errors import RollrlError
 
     run = Path(cfg.train.init_from)
     where = f"train.init_from {cfg.train.init_from!r}"
@@ -565,7 +566,11 @@ def _check_init_from(cfg: ExperimentConfig, venv) -> None:
         raise _Invalid(f"{where}: train.normalize_observations is "
                        f"{theirs.train.normalize_observations} there, "
                        f"{cfg.train.normalize_observations} here")
-    source = make_vec_env(theirs.env.id, 1, seed=0, processes=True, config=theirs.env.config)
+    try:
+        source = make_vec_env(theirs.env.id, 1, seed=0, processes=True,
+                              config=theirs.env.config)
+    except (RollrlError, TypeError, ValueError) as exc:
+        raise _Invalid(f"{where}: its env does not build ({exc})") from None
     try:
         for what in ("observation", "action"):
             a, b = (getattr(v, f"{what}_space").shape for v in (venv, source))

@@ -116,7 +116,11 @@ def package_versions() -> dict[str, str]:
 
 
 def make_training_env(cfg: ExperimentConfig, seed: int, n_envs: int | None = None) -> VecEnv:
-    """The batched vector env of a config, wrapped in VecNormalize if the config asks."""
+    """The vector env of a config, wrapped in VecNormalize if the config asks.
+
+    The batched form where the env has one; else (PlateRollMuJoCo-v0) single envs in worker
+    processes (:func:`rollrl.envs.make_vec_env` with ``processes``).
+    """
     from rollrl.envs import make_vec_env
 
     venv = make_vec_env(cfg.env.id, n_envs or cfg.train.n_envs, seed=seed, processes=True,
