@@ -797,3 +797,23 @@ def test_pose_readings_kernel_matches_numpy(monkeypatch, k):
     np.testing.assert_array_equal(c2, ref[3])
     np.testing.assert_array_equal(ok, ref[4])
     assert not np.allclose(R, np.eye(3))  # the pose moved
+
+
+def test_row_loops_are_compiled_without_reference_counting():
+    """The kernels' row loops run without numba's runtime (compiled._njit_bare).
+
+    Under it, each array handed to an inlined helper is counted (an atomic increment and
+    decrement), which was 87 % of the plates step on closed-form rows (docs/performance.md);
+    the results are the same either way, so only this option shows a regression.  A kernel
+    compiled so that allocates fails to compile, which the rollout tests above would show.
+    """
+    from rollrl.kinematics import plates
+
+    loops = (compiled._support_rows, compiled._solve_rows, compiled._point_jet,
+             plates._cf4_rows, plates._period_rows)
+    for fn in loops:
+        assert fn.targetoptions.get("_nrt") is False, fn.py_func.__name__
+    # The wrappers that allocate the scratch keep the runtime.
+    for fn in (compiled.batch_support, compiled.fast_support, plates._plates_cf4,
+               plates._plates_period):
+        assert fn.targetoptions.get("_nrt", True) is not False, fn.py_func.__name__

@@ -29,6 +29,12 @@ avoid slice assignment between arrays (``a[:] = b``), which numba lowers with br
 checks and an error path whose message formatting compiles a dozen string functions; small
 copies are written as loops, iterates swap their scratch arrays.
 
+Reference counting: the row loops of the kernels (:func:`_support_rows`, :func:`_solve_rows`,
+:func:`_point_jet`, and the plates step's ``_cf4_rows`` and ``_period_rows``) are compiled
+without numba's runtime (:func:`_njit_bare`): they allocate nothing, their wrappers allocate
+the scratch once per call, and so no array they pass to the inlined helpers is counted.  With
+the runtime, those counts were most of the plates step's time (docs/performance.md).
+
 Selection: :data:`ENABLED` (from the environment variable ``ROLLRL_COMPILED``; ``0`` selects
 the pure-numpy reference path everywhere); the compiled control step runs its row chunks on
 :data:`THREADS` threads (``ROLLRL_THREADS``, default the usable cores; the result is the same
@@ -127,6 +133,29 @@ def _njit(fn):
     return numba.njit(cache=True, nogil=True)(fn)
 
 
+def _njit_bare(fn):
+    """Compiled without numba's reference counting of arrays (its runtime, NRT, off).
+
+    For the row loops of the kernels, which allocate nothing: their wrappers allocate the
+    scratch and call them once per kernel call.  Under NRT every array an inlined helper
+    receives is a new reference: an atomic increment where it is bound and a decrement where
+    it dies, and numba's pruning of such pairs fails across the loops and branches of these
+    kernels (the decrements of several arrays merged into one block).  A support query bound
+    some 50 arrays that way (the shape tables, the solve's scratch), twice per velocity of the
+    CF4 step: in a ``perf`` profile of the compiled plates step on ellipsoid rows, whose
+    support map is closed-form, 87 % of the samples were in ``NRT_incref`` and ``NRT_decref``
+    (docs/performance.md, "Reference counting in the compiled step").  Without NRT the arrays
+    are plain (pointer, shape, strides) values; a function compiled so may not allocate (numba
+    refuses to compile it), and it keeps nothing beyond the call, so nothing needs counting.
+    ``_nrt`` is numba's own target option (``numba/core/options.py``), not in its public
+    documentation; the pin in pyproject.toml holds its meaning, and the kernel-against-numpy
+    tests of ``tests/test_compiled.py`` run these kernels.
+    """
+    if numba is None:  # pragma: no cover
+        return fn
+    return numba.njit(cache=True, nogil=True, _nrt=False)(fn)
+
+
 def _njit_inline(fn):
     """Compiled and inlined into its callers at numba's IR level.
 
@@ -156,7 +185,7 @@ def tables(degree: int) -> tuple[np.ndarray, ...]:
 
 
 # -- one point ------------------------------------------------------------------------------------
-@_njit
+@_njit_bare
 def _point_jet(f, N, u, v, lk, mk, diag, sub, a, b, up, down, P0, P1, P2, cm, sm, out):
     """Jet of c = ρ d at (u, v) for the degree-N coefficients f [≥ (N + 1)²] into out [6, 3].
 
@@ -539,12 +568,18 @@ def fast_support(F, rows, n, uv0, tol, max_iter, lk, mk, diag, sub, a, b, up, do
     points = np.zeros((k, 3))
     xy_out = np.zeros((k, 2, 3))
     inv_out = np.zeros((k, 2, 2))
-    tab = (lk, mk, diag, sub, a, b, up, down)
-    work = work_arrays(N)
-    for i in range(k):
+    _solve_rows(F, rows, n, uv0, tol, max_iter, (lk, mk, diag, sub, a, b, up, down),
+                work_arrays(N), uv_out, ok, points, xy_out, inv_out)
+    return uv_out, ok, points, xy_out, inv_out
+
+
+@_njit_bare
+def _solve_rows(F, rows, n, uv0, tol, max_iter, tab, work, uv_out, ok, points, xy_out, inv_out):
+    """The row loop of :func:`fast_support` (outputs written in place)."""
+    N = tab[2].shape[0] - 1
+    for i in range(n.shape[0]):
         ok[i] = _solve_row(F[rows[i]], N, n[i], uv0[i, 0], uv0[i, 1], tol, max_iter, tab, work,
                            uv_out[i], points[i], xy_out[i], inv_out[i])
-    return uv_out, ok, points, xy_out, inv_out
 
 
 # -- the support query of a ShapeBatch ------------------------------------------------------------
@@ -679,8 +714,14 @@ def batch_support(n_raw, assignment, closed, axes, sym, F, degree, grid_pts, gri
     batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
              slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
     tab = (lk, mk, diag, sub, a, b, up, down)
-    work = work_arrays(diag.shape[0] - 1)
-    scratch = support_scratch()
+    return _support_rows(n_raw, batch, tol, max_iter, tab, work_arrays(diag.shape[0] - 1),
+                         support_scratch(), s_all, n_all, bad_rows, bad_uv, bad_slot)
+
+
+@_njit_bare
+def _support_rows(n_raw, batch, tol, max_iter, tab, work, scratch, s_all, n_all, bad_rows,
+                  bad_uv, bad_slot):
+    """The row loop of :func:`batch_support` (its outputs and return value)."""
     n_bad = 0
     for r in range(n_raw.shape[0]):
         slot = support_row(r, n_raw[r, 0], n_raw[r, 1], n_raw[r, 2], batch, tol, max_iter, tab,

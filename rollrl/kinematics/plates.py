@@ -37,6 +37,7 @@ from rollrl.errors import InvalidInputError, SingularConfigurationError
 from rollrl.geometry import compiled
 from rollrl.geometry.compiled import (
     _njit,
+    _njit_bare,
     _njit_inline,
     batch_support,
     rodrigues,
@@ -536,13 +537,13 @@ def _cf4_stage(j, h, fv, base, st, E, xi, query, out):
 
 
 @_njit_inline
-def _doubling_error(fine, coarse):
+def _doubling_error(fine, coarse, M):
     """θ(R_fine, R_coarse)/(2ᵖ − 1) of two states [17] (:meth:`DriftlessSystem.doubling_error`).
 
     |log(R_f R_cᵀ)| through the quaternion as :func:`~rollrl.geometry.so3.log_so3` (Shepperd's
     largest pivot, normalized twice, w ≥ 0, the same small-angle branch below |v| = 1e-8).
+    M: [3, 3] scratch.
     """
-    M = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             M[i, j] = fine[3 * i] * coarse[3 * j] + fine[3 * i + 1] * coarse[3 * j + 1] \
@@ -634,7 +635,7 @@ def _cf4_row(r, x, v0, v1, hr, doubling, ratio, batch, tol, max_iter, tab, work,
         if doubling and e == 3:  # the second half step starts from the first's end
             for i in range(17):
                 query[i] = mid[i]
-    return 0, _doubling_error(out, coarse) if doubling else 0.0
+    return 0, _doubling_error(out, coarse, E) if doubling else 0.0
 
 
 @_njit
@@ -659,9 +660,19 @@ def _plates_cf4(x, u, h, doubling, ratio, assignment, closed, axes, sym, F, degr
     batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
              slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
     tab = (lk, mk, diag, sub, a, b, up, down)
-    work = work_arrays(diag.shape[0] - 1)
-    scratch = support_scratch()
-    rs = _row_scratch()
+    return _cf4_rows(x, u, h, doubling, ratio, batch, tol, max_iter, tab,
+                     work_arrays(diag.shape[0] - 1), support_scratch(), _row_scratch(), out,
+                     coarse, err, status)
+
+
+@_njit_bare
+def _cf4_rows(x, u, h, doubling, ratio, batch, tol, max_iter, tab, work, scratch, rs, out,
+              coarse, err, status):
+    """The row loop of :func:`_plates_cf4`.
+
+    Compiled without reference counting (:func:`~rollrl.geometry.compiled._njit_bare`): it
+    allocates nothing.
+    """
     n_bad = 0
     for r in range(x.shape[0]):
         code, e = _cf4_row(r, x[r], u[r, 0], u[r, 1], h[r], doubling, ratio, batch, tol,
@@ -748,14 +759,54 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
     batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
              slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
     tab = (lk, mk, diag, sub, a, b, up, down)
-    work = work_arrays(diag.shape[0] - 1)
-    scratch = support_scratch()
-    rs = _row_scratch()
     B = x.shape[0]
     prev = np.empty((B, 17))
-    fine = np.empty(17)
-    coarse = np.empty(17)
     fresh = np.zeros(B, dtype=np.bool_)
+    rounds = _period_rows(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, flag, ratio,
+                          batch, tol, max_iter, tab, work_arrays(diag.shape[0] - 1),
+                          support_scratch(), _row_scratch(), np.empty(17), np.empty(17), prev,
+                          x_out, steps, status)
+    if rounds < 0:
+        return -1
+    dirs, s_top, s_bot, n_unit = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3)), \
+        np.empty((B, 3))
+    bad_rows, bad_slot, bad_uv = np.empty(B, np.int64), np.empty(B, np.int64), np.empty((B, 2))
+    if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
+                         bad_rows, bad_uv, bad_slot, c_top, c_bot):
+        status[0] = 1
+        return -1
+    for r in range(B):
+        d0, d1, d2 = c_top[r, 0] - c_bot[r, 0], c_top[r, 1] - c_bot[r, 1], \
+            c_top[r, 2] - c_bot[r, 2]
+        if d2 < hold_ratio * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2):
+            fresh[r] = not flag[r]
+            flag[r] = True
+    if fresh.any():  # the held rows' contacts, queried for every row as the numpy path does
+        for r in range(B):
+            if fresh[r]:
+                for i in range(17):
+                    x_out[r, i] = prev[r, i]
+        if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
+                             bad_rows, bad_uv, bad_slot, c_top, c_bot):
+            status[0] = 1
+            return -1
+    return rounds
+
+
+@_njit_bare
+def _period_rows(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, flag, ratio, batch,
+                 tol, max_iter, tab, work, scratch, rs, fine, coarse, prev, x_out, steps,
+                 status):
+    """The row loop of :func:`_plates_period`: each row's steps over dt.
+
+    Its arguments; prev [B, 17] gets each row's state before its last accepted step, fine and
+    coarse [17] are scratch.  Compiled without reference counting
+    (:func:`~rollrl.geometry.compiled._njit_bare`): it allocates nothing.
+
+    Returns:
+        The batched doubling rounds, or −1 when a row needs the numpy path (status set).
+    """
+    B = x.shape[0]
     rounds = 0
     for r in range(B):
         for i in range(17):
@@ -817,26 +868,4 @@ def _plates_period(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, fl
         if not ap:  # the a-priori rows keep their proposal
             h_next[r] = h
             rounds = max(rounds, n_round)
-    dirs, s_top, s_bot, n_unit = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3)), \
-        np.empty((B, 3))
-    bad_rows, bad_slot, bad_uv = np.empty(B, np.int64), np.empty(B, np.int64), np.empty((B, 2))
-    if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
-                         bad_rows, bad_uv, bad_slot, c_top, c_bot):
-        status[0] = 1
-        return -1
-    for r in range(B):
-        d0, d1, d2 = c_top[r, 0] - c_bot[r, 0], c_top[r, 1] - c_bot[r, 1], \
-            c_top[r, 2] - c_bot[r, 2]
-        if d2 < hold_ratio * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2):
-            fresh[r] = not flag[r]
-            flag[r] = True
-    if fresh.any():  # the held rows' contacts, queried for every row as the numpy path does
-        for r in range(B):
-            if fresh[r]:
-                for i in range(17):
-                    x_out[r, i] = prev[r, i]
-        if not _contacts_all(x_out, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit,
-                             bad_rows, bad_uv, bad_slot, c_top, c_bot):
-            status[0] = 1
-            return -1
     return rounds
