@@ -808,12 +808,13 @@ def test_row_loops_are_compiled_without_reference_counting():
     compiled so that allocates fails to compile, which the rollout tests above would show.
     """
     from rollrl.kinematics import plates
+    from rollrl.sensing import pose
 
     loops = (compiled._support_rows, compiled._solve_rows, compiled._point_jet,
-             plates._cf4_rows, plates._period_rows)
+             plates._cf4_rows, plates._period_rows, pose._readings_rows)
     for fn in loops:
         assert fn.targetoptions.get("_nrt") is False, fn.py_func.__name__
     # The wrappers that allocate the scratch keep the runtime.
     for fn in (compiled.batch_support, compiled.fast_support, plates._plates_cf4,
-               plates._plates_period):
+               plates._plates_period, pose._readings_kernel):
         assert fn.targetoptions.get("_nrt", True) is not False, fn.py_func.__name__

@@ -30,10 +30,11 @@ checks and an error path whose message formatting compiles a dozen string functi
 copies are written as loops, iterates swap their scratch arrays.
 
 Reference counting: the row loops of the kernels (:func:`_support_rows`, :func:`_solve_rows`,
-:func:`_point_jet`, and the plates step's ``_cf4_rows`` and ``_period_rows``) are compiled
-without numba's runtime (:func:`_njit_bare`): they allocate nothing, their wrappers allocate
-the scratch once per call, and so no array they pass to the inlined helpers is counted.  With
-the runtime, those counts were most of the plates step's time (docs/performance.md).
+:func:`_point_jet`, the plates step's ``_cf4_rows`` and ``_period_rows``, the pose
+integrator's ``_readings_rows``) are compiled without numba's runtime (:func:`_njit_bare`):
+they allocate nothing, their wrappers allocate the scratch once per call, and so no array
+they pass to the inlined helpers is counted.  With the runtime, those counts were most of the
+plates step's time (docs/performance.md).
 
 Selection: :data:`ENABLED` (from the environment variable ``ROLLRL_COMPILED``; ``0`` selects
 the pure-numpy reference path everywhere); the compiled control step runs its row chunks on

@@ -49,7 +49,7 @@ import numpy as np
 from rollrl._validation import as_array
 from rollrl.errors import InvalidInputError
 from rollrl.geometry import compiled
-from rollrl.geometry.compiled import _njit, _njit_inline, rodrigues
+from rollrl.geometry.compiled import _njit, _njit_bare, _njit_inline, rodrigues
 from rollrl.geometry.so3 import cross, exp_so3
 
 
@@ -313,13 +313,20 @@ def _readings_kernel(R, o, c1p, c2p, okp, c1, c2, valid, vu, vl, h):
     pair's three nodes where all are valid; an odd last period its own quadrature on the last
     three nodes.
     """
+    _readings_rows(R, o, c1p, c2p, okp, c1, c2, valid, vu, vl, h, np.empty((3, 3)),
+                   np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3),
+                   np.empty(3), np.empty(3), np.empty(3), np.empty(3))
+
+
+@_njit_bare
+def _readings_rows(R, o, c1p, c2p, okp, c1, c2, valid, vu, vl, h, Rb, Rt, E, ws, we, w0, w1,
+                   w2, ca, cb):
+    """The row loop of :func:`_readings_kernel` (the trailing arrays its scratch).
+
+    Compiled without reference counting (:func:`~rollrl.geometry.compiled._njit_bare`): it
+    allocates nothing.
+    """
     B, k = valid.shape
-    Rb = np.empty((3, 3))
-    Rt = np.empty((3, 3))
-    E = np.empty((3, 3))
-    ws, we = np.empty(3), np.empty(3)
-    w0, w1, w2 = np.empty(3), np.empty(3), np.empty(3)
-    ca, cb = np.empty(3), np.empty(3)
     for b in range(B):
         j = 0
         while j < k:
