@@ -409,9 +409,9 @@ def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, 
     from rollrl.planning import ContinuationPlanner
 
     maps, x0, lam, goal = _one_body_maps(kind)
-    calls = plates.KERNEL_COUNTS["calls"]
+    calls = plates.KERNEL_COUNTS["rollout_calls"]
     fast = [maps[0].endpoint(x0, lam), ContinuationPlanner(maps[0]).plan(x0, goal)]
-    assert plates.KERNEL_COUNTS["calls"] > calls  # the kernel served the rollouts
+    assert plates.KERNEL_COUNTS["rollout_calls"] > calls  # the kernel served the rollouts
     monkeypatch.setattr(compiled, "ENABLED", False)
     ref = [maps[1].endpoint(x0, lam), ContinuationPlanner(maps[1]).plan(x0, goal)]
     np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-12)
@@ -818,3 +818,53 @@ def test_row_loops_are_compiled_without_reference_counting():
     for fn in (compiled.batch_support, compiled.fast_support, plates._plates_cf4,
                plates._plates_period, pose._readings_kernel):
         assert fn.targetoptions.get("_nrt", True) is not False, fn.py_func.__name__
+
+
+@pytest.mark.parametrize("kind", ["ellipsoid", "star"])
+def test_compiled_rollout_equals_the_interval_loop(monkeypatch, kind):
+    """Plates.controlled_rollout (the endpoint map's interval loop in one kernel) against the
+    loop of per-trial kernel calls it replaces (EndpointMap._advance): the same support queries
+    per row and the same arithmetic, so the same states bit for bit, and the same step counts;
+    with controls large enough that intervals need n = 2 and 4 (the plain-step branch), then a
+    second call from the remembered counts (the halving branch).
+    """
+    from rollrl.kinematics import plates
+    from rollrl.kinematics.plates import Plates
+
+    maps, x0, lam, _ = _one_body_maps(kind)
+    for scale in (1.0, 12.0, 1.0):  # gentle, fast (doubled counts), gentle again (halved)
+        calls = plates.KERNEL_COUNTS["rollout_calls"]
+        fast = maps[0].endpoint(x0, scale * lam)
+        assert plates.KERNEL_COUNTS["rollout_calls"] == calls + 1
+        with monkeypatch.context() as m:
+            m.setattr(Plates, "controlled_rollout", lambda self, *a, **k: None)
+            loop = maps[1].endpoint(x0, scale * lam)
+        np.testing.assert_array_equal(fast, loop)
+        np.testing.assert_array_equal(maps[0].interval_substeps, maps[1].interval_substeps)
+        np.testing.assert_array_equal(maps[0].executed_substeps(), maps[1].executed_substeps())
+        if scale > 1:
+            assert maps[0].interval_substeps.max() >= 2  # the plain-step branch was taken
+
+
+def test_compiled_rollout_hands_a_singular_rollout_back_to_the_loop(monkeypatch):
+    """A rollout whose stage breaks the singularity rule is handed back whole: the slots and
+    counts restored, and the loop raises as it did without the kernel."""
+    from rollrl.errors import SingularConfigurationError
+    from rollrl.kinematics import plates
+    from rollrl.kinematics.plates import Plates
+    from rollrl.planning import EndpointMap, FourierBasis
+
+    maps, x0, lam, _ = _one_body_maps("ellipsoid")
+    # The rule at d_z < 0.999 |d|: the tilted start breaks it at the first stage.
+    strict = [EndpointMap(Plates(maps[0].system.surface, min_gap_ratio=0.999),
+                          FourierBasis(2, 1, 0.5), n_steps=10) for _ in range(2)]
+    counts = strict[0].interval_substeps.copy()
+    back = plates.KERNEL_COUNTS["rollout_handed_back"]
+    with pytest.raises(SingularConfigurationError):
+        strict[0].endpoint(x0, lam)
+    assert plates.KERNEL_COUNTS["rollout_handed_back"] == back + 1
+    np.testing.assert_array_equal(strict[0].interval_substeps, counts)
+    with monkeypatch.context() as m:
+        m.setattr(Plates, "controlled_rollout", lambda self, *a, **k: None)
+        with pytest.raises(SingularConfigurationError):
+            strict[1].endpoint(x0, lam)

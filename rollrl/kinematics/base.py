@@ -306,6 +306,16 @@ class DriftlessSystem(ABC):
         coarse = self._cf4(x, f, h, f0)
         return fine, coarse
 
+    def controlled_rollout(self, x, u, dt: float, counts, executed, tolerance: float,
+                           min_substeps: int, max_substeps: int):
+        """A planner's whole step-controlled rollout compiled, or None (the default: none).
+
+        The interval loop of :meth:`~rollrl.planning.endpoint.EndpointMap.endpoint` for
+        controls u [T, B, m] on intervals of dt, ``counts``/``executed`` its step counts
+        (updated in place); :class:`~rollrl.kinematics.plates.Plates` has one.
+        """
+        return None
+
     def doubling_error(self, fine: np.ndarray, coarse: np.ndarray) -> np.ndarray:
         """ε = θ(fine, coarse)/(2ᵖ − 1) [B]: the error estimate of ``fine`` (module doc)."""
         dx = self.difference(fine, coarse)

@@ -384,6 +384,62 @@ class Plates(DriftlessSystem):
             return None
         return out, c_top, c_bot, steps, int(rounds), flag, h_next
 
+    def controlled_rollout(self, x, u, dt: float, counts, executed, tolerance: float,
+                           min_substeps: int, max_substeps: int):
+        """A planner's rollout over T intervals in one compiled call, or None.
+
+        :func:`_plates_rollout`: the interval loop of
+        :meth:`~rollrl.planning.endpoint.EndpointMap.endpoint` (``EndpointMap._advance``: each
+        interval's batch-wide step count n, one doubling trial at n = 1, else n and 2n plain
+        steps and their estimate; n doubles until every row's ε ≤ ``tolerance``, up to
+        ``max_substeps``; the count remembered, halved with a fourfold margin, never below
+        ``min_substeps``), where the Python loop makes a kernel call per trial or plain step
+        and its bookkeeping around each (≈ 60 % of an ellipsoid plan after the reference
+        counting went, docs/performance.md).  Each row makes the loop's support queries in its
+        order, so the states are the same; the estimate at n ≥ 2 is the kernel's
+        (:func:`_doubling_error`, the numpy estimate to round-off), which could move a count
+        only where ε is within round-off of the tolerance.
+
+        Args:
+            x: start states [B, 17].
+            u: controls [T, B, 2].
+            dt: interval length (s).
+            counts: int [T], the map's ``interval_substeps`` (updated in place; left as it
+                was when None is returned).
+            executed: int [T], the executed counts 2n (likewise).
+            tolerance: the map's ``step_tolerance`` (rad per interval and row).
+            min_substeps: the map's ``substeps``, the fewest steps per interval.
+            max_substeps: the most (``kinematics.base.MAX_SUBSTEPS``).
+
+        Returns:
+            The end states [B, 17] (a fresh array), or None where the kernel does not apply
+            (as :meth:`controlled_period`) or a row needs the numpy path (a generic solve, a
+            stage breaking the singularity rule): every slot and count is then restored, and
+            the caller's loop makes the rollout as before.
+        """
+        if not compiled.ENABLED or self.moving_lower \
+                or type(self).doubling_error is not DriftlessSystem.doubling_error:
+            return None
+        B = np.shape(x)[0]
+        surface = self._kernel_surface(B)
+        if surface is None:
+            return None
+        x = np.array(x, dtype=np.float64, order="C")
+        U = np.array(u, dtype=np.float64, order="C")
+        counts_in, executed_in = counts.copy(), executed.copy()
+        saved = surface.save_slots()
+        out = np.empty_like(x)
+        status = np.zeros(B, dtype=np.int8)
+        KERNEL_COUNTS["rollout_calls"] += 1
+        if _plates_rollout(x, U, float(dt), counts, executed, float(tolerance),
+                           int(min_substeps), int(max_substeps), self.min_gap_ratio,
+                           *surface.kernel_support(), out, status) < 0:
+            surface.restore_slots(saved)
+            counts[:], executed[:] = counts_in, executed_in
+            KERNEL_COUNTS["rollout_handed_back"] += 1
+            return None
+        return out
+
 
 class PlateBall(DriftlessSystem):
     """The plate–ball system: a sphere of radius r between the plates, in closed form.
@@ -869,3 +925,96 @@ def _period_rows(x, u, dt, apriori, n_pri, h_next, h_min, h_max, tolerance, flag
             h_next[r] = h
             rounds = max(rounds, n_round)
     return rounds
+
+
+@_njit
+def _plates_rollout(x, U, dt, counts, executed, step_tolerance, min_substeps, max_substeps,
+                    ratio, assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n,
+                    slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred, tol, max_iter, lk,
+                    mk, diag, sub, a, b, up, down, out, status):
+    """The rollout of :meth:`Plates.controlled_rollout`: x [B, 17], U [T, B, 2] into out.
+
+    Returns 0, or −1 when a row needs the numpy path (status [B] as :func:`_plates_cf4`'s;
+    outputs, counts and slots then partial).
+    """
+    batch = (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s,
+             slot_uv, slot_ok, slot_xy, slot_inv, slot_pred)
+    tab = (lk, mk, diag, sub, a, b, up, down)
+    B = x.shape[0]
+    return _rollout_rows(x, U, dt, counts, executed, step_tolerance, min_substeps,
+                         max_substeps, ratio, batch, tol, max_iter, tab,
+                         work_arrays(diag.shape[0] - 1), support_scratch(), _row_scratch(),
+                         out, np.empty((B, 17)), np.empty((B, 17)), np.empty(17), np.empty(17),
+                         np.empty(B), np.empty((3, 3)), status)
+
+
+@_njit_bare
+def _rollout_rows(x, U, dt, counts, executed, step_tolerance, min_substeps, max_substeps,
+                  ratio, batch, tol, max_iter, tab, work, scratch, rs, cur, fine, coarse,
+                  t_fine, t_coarse, err, M, status):
+    """The interval loop of :func:`_plates_rollout`; cur [B, 17] ends as the result.
+
+    fine, coarse [B, 17], t_fine, t_coarse [17], err [B] and M [3, 3] are scratch.  Compiled
+    without reference counting (:func:`~rollrl.geometry.compiled._njit_bare`): it allocates
+    nothing.
+    """
+    B = x.shape[0]
+    for r in range(B):
+        for i in range(17):
+            cur[r, i] = x[r, i]
+    for t in range(U.shape[0]):
+        n = counts[t]
+        while True:
+            # Per row, in the loop's order: one doubling trial (n = 1), else the n plain steps
+            # of dt/n (coarse) and then the 2n of dt/2n (fine), through one call site of the
+            # inlined CF4 row.
+            n_jobs = 1 if n == 1 else 3 * n
+            for r in range(B):
+                for jb in range(n_jobs):
+                    if n == 1:
+                        dbl, h, src = True, dt, cur[r]
+                    elif jb < n:
+                        dbl, h = False, dt / n
+                        src = cur[r] if jb == 0 else coarse[r]
+                    else:
+                        dbl, h = False, dt / (2 * n)
+                        src = cur[r] if jb == n else fine[r]
+                    code, e = _cf4_row(r, src, U[t, r, 0], U[t, r, 1], h, dbl, ratio, batch,
+                                       tol, max_iter, tab, work, scratch, rs, t_fine, t_coarse)
+                    if code:
+                        status[r] = code
+                        return -1
+                    for i in range(17):
+                        if n == 1:
+                            fine[r, i] = t_fine[i]
+                            coarse[r, i] = t_coarse[i]
+                        elif jb < n:
+                            coarse[r, i] = t_fine[i]
+                        else:
+                            fine[r, i] = t_fine[i]
+                    if n == 1:
+                        err[r] = e
+                if n > 1:
+                    err[r] = _doubling_error(fine[r], coarse[r], M)
+            passed = True
+            finite = True
+            for r in range(B):
+                if not err[r] <= step_tolerance:
+                    passed = False
+                if not math.isfinite(err[r]):
+                    finite = False
+            if not passed and 2 * n <= max_substeps and finite:
+                n *= 2
+                continue
+            # ε ∝ n^-p: when n/2 would pass with a 4× margin, the next call starts there.
+            executed[t] = 2 * n
+            shrink = n > min_substeps
+            for r in range(B):
+                if not err[r] <= step_tolerance / 64.0:
+                    shrink = False
+            counts[t] = max(min_substeps, n // 2) if shrink else n
+            for r in range(B):
+                for i in range(17):
+                    cur[r, i] = fine[r, i]
+            break
+    return 0

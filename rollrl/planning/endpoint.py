@@ -179,8 +179,16 @@ class EndpointMap:
         if self.system.fields_are_invariant:
             x = self.system.retract_sequence(x, self._increments(x, u))
         else:
-            for t in range(self.n_steps):
-                x = self._advance(x, u[t], t)
+            end = None
+            if self.step_tolerance is not None:  # the whole loop compiled, where it applies
+                end = self.system.controlled_rollout(
+                    x, u, self.dt, self.interval_substeps, self._executed, self.step_tolerance,
+                    self.substeps, MAX_SUBSTEPS)
+            if end is None:
+                for t in range(self.n_steps):
+                    x = self._advance(x, u[t], t)
+            else:
+                x = end
         if not np.all(np.isfinite(x)):
             raise RollrlError("the endpoint map produced a non-finite state")
         return x
