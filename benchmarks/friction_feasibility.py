@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import time
 from collections import defaultdict
@@ -56,6 +57,9 @@ def main() -> None:
                     "(default: the MuJoCo model's)")
     ap.add_argument("--subdivisions", type=int, default=5, help="of the direction grid")
     ap.add_argument("--list", action="store_true", help="print every task")
+    ap.add_argument("--by-start", action="store_true",
+                    help="also success by the start's force ratio (with the weight) in bands "
+                    "of μ, and how many failures end within 4 steps")
     args = ap.parse_args()
     mj = MuJoCoGripperConfig()
     mu = mj.friction[0] if args.mu is None else args.mu
@@ -114,10 +118,43 @@ def main() -> None:
                 print(f"    {d} {who}: success {ok.mean():.3f} ± {se:.3f} (n={len(ok)}); "
                       + ", ".join(f"{k} {v}" for k, v in sorted(ends.items()))
                       + (f"; failed tasks (ρ*): {failed}" if failed else ""))
+    if args.by_start:
+        _by_start(rows, result, mu)
     if args.list:
         for ep, b in sorted(result.items()):
             print(f"  task {ep:3d} {tasks[ep][0]:24s} ρ* {b.value:.3f} start {b.start:.3f} "
                   f"goal {b.goal:.3f}")
+
+
+START_BANDS = (0.0, 0.5, 0.7, 0.9, 1.0)
+"""Edges of the start-ratio bands of ``--by-start``, in units of μ (the last band is > μ)."""
+
+
+def _by_start(rows, result, mu: float) -> None:
+    """Success of each contender by the start's force ratio (``--by-start``).
+
+    The start's ratio is the one the grasp needs before the plates move (the bottleneck
+    path's first point, with the weight): a task that starts near μ is lost by any move that
+    raises it, whatever its ρ*.
+    """
+    edges = [e * mu for e in START_BANDS] + [np.inf]
+    print(f"  by the start's force ratio ρ₀ (with the weight; bands of μ = {mu:g}):")
+    for d, rs in rows.items():
+        by = defaultdict(list)
+        for r in rs:
+            by[r["contender"]].append(r)
+        for who, rr in by.items():
+            cells = []
+            for lo, hi in itertools.pairwise(edges):
+                band = [r for r in rr if lo <= result[int(r["episode"])].start < hi]
+                if not band:
+                    continue
+                ok = np.array([int(r["success"]) for r in band])
+                early = sum(1 for r in band if not int(r["success"]) and int(r["steps"]) <= 4)
+                hi_text = "∞" if not np.isfinite(hi) else f"{hi / mu:.1f}μ"
+                cells.append(f"[{lo / mu:.1f}μ, {hi_text}): {ok.mean():.3f} of {len(ok)} "
+                             f"({early} of {len(ok) - ok.sum()} failures within 4 steps)")
+            print(f"    {d} {who}: " + "; ".join(cells))
 
 
 if __name__ == "__main__":
