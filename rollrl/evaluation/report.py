@@ -415,6 +415,11 @@ _PLATEROLL_WIDE = (
      {0: "ablations/plateroll-lowstd-seed0"}),
     ("the headline with a longer discount horizon (γ = 0.995 instead of 0.98)",
      "`plateroll_gamma.yaml`", "2 M", {s: f"ablations/plateroll-gamma-seed{s}" for s in range(6)}),
+    ("γ = 0.995, the same six runs resumed to 4 M steps", "`plateroll_gamma.yaml`, 4 M", "4 M",
+     {s: f"ablations/plateroll-gamma-4M-seed{s}" for s in range(6)}),
+    ("γ = 0.995 with GAE λ = 0.98 instead of 0.95 (credit looking ahead ≈ 40 steps, not 18)",
+     "`plateroll_gamma_lambda.yaml`", "2 M",
+     {s: f"ablations/plateroll-gamma-lambda-seed{s}" for s in range(3)}),
 )
 
 
