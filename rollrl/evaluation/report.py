@@ -420,6 +420,9 @@ _PLATEROLL_WIDE = (
     ("γ = 0.995 with GAE λ = 0.98 instead of 0.95 (credit looking ahead ≈ 40 steps, not 18)",
      "`plateroll_gamma_lambda.yaml`", "2 M",
      {s: f"ablations/plateroll-gamma-lambda-seed{s}" for s in range(3)}),
+    ("γ = 0.995 with λ = 0.98, the same three runs resumed to 4 M steps",
+     "`plateroll_gamma_lambda.yaml`, 4 M", "4 M",
+     {s: f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in range(3)}),
 )
 
 
