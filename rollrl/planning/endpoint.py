@@ -26,8 +26,11 @@ J in the planner were measured and did not pay (performance.md).
 Speed (issue 16).  With state-independent fields (``fields_are_invariant``, the plate–ball) the
 rollout is batched over time as well: the n_steps·B increments in one call and
 :meth:`~rollrl.kinematics.base.DriftlessSystem.retract_sequence` (the exponentials in one call,
-multiplied pairwise).  A plates model of one body steps every interval in the compiled plates
-step (:meth:`~rollrl.kinematics.plates.Plates._kernel_surface`), one call per doubling trial.
+multiplied pairwise).  A plates model of one body makes the whole step-controlled rollout in
+one compiled call (:meth:`~rollrl.kinematics.plates.Plates.controlled_rollout`: the interval
+loop of :meth:`_advance` with the same queries and counts; the loop below takes any rollout it
+hands back), and :meth:`trajectory` steps each interval in the compiled plates step
+(:meth:`~rollrl.kinematics.plates.Plates._kernel_surface`), one call per doubling trial.
 Both agree with the stepwise numpy rollout to round-off (``tests/test_planning.py``,
 ``tests/test_compiled.py``).
 
