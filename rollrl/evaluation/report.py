@@ -230,18 +230,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("headline with γ = 0.995 (`plateroll_gamma.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-gamma-seed0", e + "-200",
                                deterministic=True)),
-        _full_row("γ = 0.995 with λ = 0.98 at 4 M steps (`plateroll_gamma_lambda.yaml`, seed 0; "
-                  "200 episodes)",
-                  ev.contender("ablations/plateroll-gamma-lambda-4M-seed0", e + "-200",
-                               deterministic=True)),
-        _full_row("γ = 0.995 with λ = 0.98 at 4 M steps (`plateroll_gamma_lambda.yaml`, seed 1; "
-                  "200 episodes)",
-                  ev.contender("ablations/plateroll-gamma-lambda-4M-seed1", e + "-200",
-                               deterministic=True)),
-        _full_row("γ = 0.995 with λ = 0.98 at 4 M steps (`plateroll_gamma_lambda.yaml`, seed 2; "
-                  "200 episodes)",
-                  ev.contender("ablations/plateroll-gamma-lambda-4M-seed2", e + "-200",
-                               deterministic=True)),
+        *(_full_row(f"γ = 0.995 with λ = 0.98 at 4 M steps (`plateroll_gamma_lambda.yaml`, "
+                    f"seed {k}; 200 episodes)",
+                    ev.contender(f"ablations/plateroll-gamma-lambda-4M-seed{k}", e + "-200",
+                                 deterministic=True)) for k in range(3)),
         _full_row("headline agent (`plateroll.yaml`, seed 0; 200 episodes)",
                   ev.contender("plateroll-seed0", e + "-200", deterministic=True)),
         _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",

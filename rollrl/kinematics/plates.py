@@ -221,6 +221,16 @@ class Plates(DriftlessSystem):
             self._kernel_batches[batch] = ShapeBatch.of_surface(self.surface, batch)
         return self._kernel_batches[batch]
 
+    def _kernel_batch(self, batch: int) -> ShapeBatch | None:
+        """The ShapeBatch a compiled call of ``batch`` rows steps, or None where none applies.
+
+        None with ``compiled.ENABLED`` off, a moving lower plate, or no ShapeBatch form
+        (:meth:`_kernel_surface`).
+        """
+        if not compiled.ENABLED or self.moving_lower:
+            return None
+        return self._kernel_surface(batch)
+
     def _kernel_is_exact(self) -> bool:
         """Whether the compiled step computes this model.
 
@@ -252,10 +262,8 @@ class Plates(DriftlessSystem):
             h and the Richardson estimate :meth:`doubling_error` of the first against the
             second; else one step of h (and None, None).
         """
-        if not compiled.ENABLED or self.moving_lower:
-            return None
         B = np.shape(x)[0]
-        surface = self._kernel_surface(B)
+        surface = self._kernel_batch(B)
         if surface is None:
             return None
         # Fresh, writable C arrays: one numba signature whatever the callers pass (a read-only
@@ -417,11 +425,9 @@ class Plates(DriftlessSystem):
             stage breaking the singularity rule): every slot and count is then restored, and
             the caller's loop makes the rollout as before.
         """
-        if not compiled.ENABLED or self.moving_lower \
-                or type(self).doubling_error is not DriftlessSystem.doubling_error:
-            return None
         B = np.shape(x)[0]
-        surface = self._kernel_surface(B)
+        surface = None if type(self).doubling_error is not DriftlessSystem.doubling_error \
+            else self._kernel_batch(B)
         if surface is None:
             return None
         x = np.array(x, dtype=np.float64, order="C")
