@@ -3,7 +3,7 @@
 # (the success bonus) instead of 1: with a cost of 1 the ratio agent accepted the ends (70 of 647
 # training episodes) rather than learn paths below the limit (docs/results.md, "In MuJoCo
 # physics").  The singularity rule of the physics costs the same 10.
-inherit: plateroll.yaml
+inherit: plateroll_short.yaml
 name: plateroll-ratio-costly
 env:
   kwargs:

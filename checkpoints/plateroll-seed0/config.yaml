@@ -1,4 +1,4 @@
-name: plateroll-wide-clock-noshape
+name: plateroll
 env:
   id: rollrl/PlateRoll-v0
   kwargs:
@@ -23,8 +23,8 @@ ppo:
   n_steps: 64
   batch_size: 2048
   n_epochs: 10
-  gamma: 0.98
-  gae_lambda: 0.95
+  gamma: 0.995
+  gae_lambda: 0.98
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -38,6 +38,7 @@ train:
   checkpoint_every: 1000000
   normalize_observations: true
   torch_threads: 1
+  init_from: ''
 eval:
   suite: plateroll-test
   episodes: 200
@@ -56,6 +57,7 @@ imitation:
   n_envs: 64
   planner:
     method: continuation
+  env: {}
   epochs: 20
   batch_size: 256
   learning_rate: 0.001

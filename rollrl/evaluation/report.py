@@ -152,14 +152,19 @@ def _plateball_tight_test(ev: _Evidence) -> str:
 
 
 _MIXED = "ablations/plateroll-mixed-seed0"
-"""The former headline agent (mixed set, no clock), whose folder holds the contenders' runs."""
+"""An early headline agent (mixed set, no clock), whose folder holds the contenders' runs."""
+
+_FORMER = "ablations/plateroll-seed0"
+"""The headline before the re-base onto γ = 0.995, λ = 0.98 (``plateroll_short.yaml``)."""
 
 
 def _plateroll_test(ev: _Evidence) -> str:
     e = "eval-plateroll-test"
     rows = [("agent: the headline (`plateroll.yaml`)", "plateroll-seed0", e, "agent"),
-            ("agent: the headline with the shape at degree 4 (`plateroll_wide_clock.yaml`)",
-             "ablations/plateroll-wide-clock-seed0", e, "agent"),
+            ("agent: the former headline, γ = 0.98, λ = 0.95 (`plateroll_short.yaml`)", _FORMER,
+             e, "agent"),
+            ("agent: the former headline with the shape at degree 4 "
+             "(`plateroll_wide_clock.yaml`)", "ablations/plateroll-wide-clock-seed0", e, "agent"),
             ("agent: the mixed-set agent (`plateroll_mixed.yaml`; earlier env)", _MIXED, e,
              "agent")]
     rows += [(n if n != "continuation" else "continuation (oracle: true shape and state)",
@@ -189,11 +194,21 @@ def _plateroll_sampled(ev: _Evidence) -> str:
                    "final error median (rad)", "plate travel median (m)"), body)
 
 
+_HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-gamma-lambda-seed1",
+                   "ablations/plateroll-gamma-lambda-seed2")
+"""The headline's three training seeds (seeds 1 and 2 trained as ``plateroll_gamma_lambda.yaml``,
+identical but for the name)."""
+
+_FORMER_SEEDS = (_FORMER, "ablations/plateroll-seed1", "ablations/plateroll-seed2")
+
+
 def _plateroll_mujoco(ev: _Evidence) -> str:
     e = "eval-plateroll-mujoco-test"
     return _table(_FULL_HEADER, [
         _full_row("headline agent (`plateroll.yaml`; 50 episodes)",
                   ev.contender("plateroll-seed0", e, deterministic=True)),
+        _full_row("former headline agent (`plateroll_short.yaml`; 50 episodes)",
+                  ev.contender(_FORMER, e, deterministic=True)),
         _full_row("mixed-set agent", ev.contender(_MIXED, e, deterministic=True)),
         _full_row("random", ev.contender(_MIXED, e, "random")),
         _full_row("mixed-set agent, sampled (`--stochastic --seed 0`)",
@@ -201,24 +216,26 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                                deterministic=False)),
         _full_row("clock-feature agent (`plateroll-clock-seed0`)",
                   ev.contender("ablations/plateroll-clock-seed0", e, deterministic=True)),
-        _full_row("headline + friction limit 0.8 (`plateroll_ratio.yaml`; 50 episodes)",
+        _full_row("former headline + friction limit 0.8 (`plateroll_ratio.yaml`; 50 episodes)",
                   ev.contender("ablations/plateroll-ratio-seed0", e, deterministic=True)),
-        _full_row("headline + friction cost (`plateroll_friction.yaml`; 50 episodes)",
+        _full_row("former headline + friction cost (`plateroll_friction.yaml`; 50 episodes)",
                   ev.contender("ablations/plateroll-friction-seed0", e, deterministic=True)),
-        _full_row("headline + 10× friction cost (`plateroll_friction_strong.yaml`; 50 episodes)",
+        _full_row("former headline + 10× friction cost (`plateroll_friction_strong.yaml`; "
+                  "50 episodes)",
                   ev.contender("ablations/plateroll-friction-strong-seed0", e,
                                deterministic=True)),
-        _full_row("headline + friction limit 0.85 costing 10 (`plateroll_ratio_costly.yaml`; "
-                  "50 episodes)",
+        _full_row("former headline + friction limit 0.85 costing 10 "
+                  "(`plateroll_ratio_costly.yaml`; 50 episodes)",
                   ev.contender("ablations/plateroll-ratio-costly-seed0", e, deterministic=True)),
         _full_row("world-frame shape + friction cost (`plateroll_world_friction.yaml`; "
                   "50 episodes)",
                   ev.contender("ablations/plateroll-world-friction-seed0", e,
                                deterministic=True)),
-        _full_row("headline trained and run with the carriage guard (`plateroll_lift.yaml`, "
+        _full_row("former headline trained and run with the carriage guard (`plateroll_lift.yaml`, "
                   "seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-lift-seed0", e + "-200", deterministic=True)),
-        _full_row("headline + asymmetric critic (`plateroll_asym.yaml`, seed 0; 200 episodes)",
+        _full_row("former headline + asymmetric critic (`plateroll_asym.yaml`, seed 0; "
+                  "200 episodes)",
                   ev.contender("ablations/plateroll-asym-seed0", e + "-200", deterministic=True)),
         _full_row("imitation of the true-shape planner, then PPO (`plateroll_imitation.yaml`, "
                   "seed 0; 200 episodes)",
@@ -227,15 +244,18 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("its control, σ₀ = e⁻¹ (`plateroll_lowstd.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-lowstd-seed0", e + "-200",
                                deterministic=True)),
-        _full_row("headline with γ = 0.995 (`plateroll_gamma.yaml`, seed 0; 200 episodes)",
+        _full_row("former headline with γ = 0.995 (`plateroll_gamma.yaml`, seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-gamma-seed0", e + "-200",
                                deterministic=True)),
-        *(_full_row(f"γ = 0.995 with λ = 0.98 at 4 M steps (`plateroll_gamma_lambda.yaml`, "
-                    f"seed {k}; 200 episodes)",
+        *(_full_row(f"headline agent (`plateroll.yaml`, seed {k}; 200 episodes)",
+                    ev.contender(run, e + "-200", deterministic=True))
+          for k, run in enumerate(_HEADLINE_SEEDS)),
+        *(_full_row(f"the headline resumed to 4 M steps "
+                    f"(`plateroll_gamma_lambda.yaml`, seed {k}; 200 episodes)",
                     ev.contender(f"ablations/plateroll-gamma-lambda-4M-seed{k}", e + "-200",
                                  deterministic=True)) for k in range(3)),
-        _full_row("headline agent (`plateroll.yaml`, seed 0; 200 episodes)",
-                  ev.contender("plateroll-seed0", e + "-200", deterministic=True)),
+        _full_row("former headline agent (`plateroll_short.yaml`, seed 0; 200 episodes)",
+                  ev.contender(_FORMER, e + "-200", deterministic=True)),
         _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",
                   ev.contender("ablations/plateroll-mujoco-seed0", e + "-200",
                                deterministic=True)),
@@ -250,36 +270,34 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
     ])
 
 
-_HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-seed1", "ablations/plateroll-seed2")
-
-
 def _plateroll_mujoco_guard(ev: _Evidence) -> str:
-    """The headline's seeds in MuJoCo (200 episodes) without and with the carriage guard.
+    """Both headlines' seeds in MuJoCo (200 episodes), without and with the carriage guard.
 
     The guard's column is ``eval.py --env max_lift_change=0.03``; each file's
     ``env_overrides`` and episode count are checked.
     """
     cols = (("eval-plateroll-mujoco-test-200", {}),
             ("eval-plateroll-mujoco-test-lift", {"max_lift_change": 0.03}))
-    rates: list[list[float]] = [[], []]
     body = []
-    for seed, run in enumerate(_HEADLINE_SEEDS):
-        row = [f"seed {seed} (`{run}`)"]
-        for k, (e, overrides) in enumerate(cols):
-            results = ev.results(run, e)
-            if results.get("env_overrides", {}) != overrides or results["episodes"] != 200:
-                raise InvalidInputError(
-                    f"checkpoints/{run}/{e}/results.json: env_overrides "
-                    f"{results.get('env_overrides', {})}, {results['episodes']} episodes; the "
-                    f"row claims {overrides}, 200")
-            c = ev.contender(run, e, deterministic=True)
-            rates[k].append(c["success_rate"])
-            row += [_rate(c["success_rate"]), _g(c["final_error_median"]),
-                    _m(c["plate_travel_median"])]
-        body.append(row)
-    body.append(["mean ± std over the 3 seeds", _mean_std(rates[0]), "", "",
-                 _mean_std(rates[1]), "", ""])
-    return _table(("headline agent, `plateroll-mujoco-test` (200 episodes)", "success",
+    for agent, runs in (("headline", _HEADLINE_SEEDS), ("former headline", _FORMER_SEEDS)):
+        rates: list[list[float]] = [[], []]
+        for seed, run in enumerate(runs):
+            row = [f"{agent}, seed {seed} (`{run}`)"]
+            for k, (e, overrides) in enumerate(cols):
+                results = ev.results(run, e)
+                if results.get("env_overrides", {}) != overrides or results["episodes"] != 200:
+                    raise InvalidInputError(
+                        f"checkpoints/{run}/{e}/results.json: env_overrides "
+                        f"{results.get('env_overrides', {})}, {results['episodes']} episodes; "
+                        f"the row claims {overrides}, 200")
+                c = ev.contender(run, e, deterministic=True)
+                rates[k].append(c["success_rate"])
+                row += [_rate(c["success_rate"]), _g(c["final_error_median"]),
+                        _m(c["plate_travel_median"])]
+            body.append(row)
+        body.append([f"{agent}, mean ± std over the 3 seeds", _mean_std(rates[0]), "", "",
+                     _mean_std(rates[1]), "", ""])
+    return _table(("agent, `plateroll-mujoco-test` (200 episodes)", "success",
                    "final error median (rad)", "plate travel median (m)",
                    "with the carriage guard: success", "final error median (rad)",
                    "plate travel median (m)"), body)
@@ -383,48 +401,48 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-wide-spin-clock-seed{s}" for s in (0, 1, 2)}),
     ("clock (`clock_periods: [8, 16, 32]`)", "`plateroll_wide_clock.yaml`", "2 M",
      {s: f"ablations/plateroll-wide-clock-seed{s}" for s in (0, 1, 2)}),
-    ("**the headline**: clock, the shape's size only (`shape_degree: 0`)", "`plateroll.yaml`",
-     "2 M", {0: "plateroll-seed0", 1: "ablations/plateroll-seed1", 2: "ablations/plateroll-seed2"}),
-    ("the headline + spin episodes (`spin_fraction: 0.25`)", "`plateroll_spin.yaml`", "2 M",
+    ("the former headline: clock, the shape's size only (`shape_degree: 0`), γ = 0.98, "
+     "λ = 0.95", "`plateroll_short.yaml`", "2 M", dict(enumerate(_FORMER_SEEDS))),
+    ("the former headline + spin episodes (`spin_fraction: 0.25`)", "`plateroll_spin.yaml`", "2 M",
      {s: f"ablations/plateroll-spin-seed{s}" for s in (0, 1)}),
-    ("the headline + hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_hard.yaml`",
+    ("the former headline + hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_hard.yaml`",
      "2 M", {0: "ablations/plateroll-hard-seed0"}),
-    ("the headline fitted at degree 4, its size observed (`shape_observed_degree: 0`)",
+    ("the former headline fitted at degree 4, its size observed (`shape_observed_degree: 0`)",
      "`plateroll_fit4.yaml`", "2 M", {s: f"ablations/plateroll-fit4-seed{s}" for s in (0, 1)}),
     ("… + the degree-4 shape in the world frame (`world_shape`)", "`plateroll_world.yaml`",
      "2 M", {0: "ablations/plateroll-world-seed0"}),
-    ("the headline resumed to 4 M steps", "`plateroll.yaml`, 4 M", "4 M",
+    ("the former headline resumed to 4 M steps", "`plateroll_short.yaml`, 4 M", "4 M",
      {s: f"ablations/plateroll-4M-seed{s}" for s in (0, 1, 2)}),
-    ("the headline with 256 × 256 networks", "`plateroll_large.yaml`", "2 M",
+    ("the former headline with 256 × 256 networks", "`plateroll_large.yaml`", "2 M",
      {0: "ablations/plateroll-large-seed0"}),
-    ("the headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_friction.yaml`",
+    ("the former headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_friction.yaml`",
      "2 M", {0: "ablations/plateroll-friction-seed0"}),
-    ("the headline + a 10× friction cost from 0.7 (`friction: 50`)",
+    ("the former headline + a 10× friction cost from 0.7 (`friction: 50`)",
      "`plateroll_friction_strong.yaml`", "2 M", {0: "ablations/plateroll-friction-strong-seed0"}),
-    ("the headline + a friction limit of 0.85 whose end costs 10",
+    ("the former headline + a friction limit of 0.85 whose end costs 10",
      "`plateroll_ratio_costly.yaml`", "2 M", {0: "ablations/plateroll-ratio-costly-seed0"}),
     ("… + the degree-4 shape in the world frame + a friction cost (`friction: 20` from 0.7)",
      "`plateroll_world_friction.yaml`", "2 M", {0: "ablations/plateroll-world-friction-seed0"}),
-    ("the headline trained with the carriage guard (`max_lift_change: 0.03`)",
+    ("the former headline trained with the carriage guard (`max_lift_change: 0.03`)",
      "`plateroll_lift.yaml`", "2 M", {s: f"ablations/plateroll-lift-seed{s}" for s in (0, 1)}),
-    ("the headline + an asymmetric critic (true state and shape; `critic_state`)",
+    ("the former headline + an asymmetric critic (true state and shape; `critic_state`)",
      "`plateroll_asym.yaml`", "2 M", {s: f"ablations/plateroll-asym-seed{s}" for s in (0, 1, 2)}),
-    ("diagnosis: the headline + the *true* body's shape in the world frame, the rest sensing "
-     "(`world_shape_truth`)", "`plateroll_world_truth.yaml`", "2 M",
+    ("diagnosis: the former headline + the *true* body's shape in the world frame, the rest "
+     "sensing (`world_shape_truth`)", "`plateroll_world_truth.yaml`", "2 M",
      {s: f"ablations/plateroll-world-truth-seed{s}" for s in (0, 1, 2)}),
     ("imitation of the true-shape planner (a privileged teacher, 40 k steps), then PPO "
      "(σ₀ = e⁻¹)", "`plateroll_imitation.yaml`", "2 M",
      {s: f"ablations/plateroll-imitation-seed{s}" for s in (0, 1, 2)}),
-    ("its control: the headline with σ₀ = e⁻¹, no imitation", "`plateroll_lowstd.yaml`", "2 M",
+    ("its control: the former headline with σ₀ = e⁻¹, no imitation", "`plateroll_lowstd.yaml`",
+     "2 M",
      {0: "ablations/plateroll-lowstd-seed0"}),
-    ("the headline with a longer discount horizon (γ = 0.995 instead of 0.98)",
+    ("the former headline with a longer discount horizon (γ = 0.995 instead of 0.98)",
      "`plateroll_gamma.yaml`", "2 M", {s: f"ablations/plateroll-gamma-seed{s}" for s in range(6)}),
     ("γ = 0.995, the same six runs resumed to 4 M steps", "`plateroll_gamma.yaml`, 4 M", "4 M",
      {s: f"ablations/plateroll-gamma-4M-seed{s}" for s in range(6)}),
-    ("γ = 0.995 with GAE λ = 0.98 instead of 0.95 (credit looking ahead ≈ 40 steps, not 18)",
-     "`plateroll_gamma_lambda.yaml`", "2 M",
-     {s: f"ablations/plateroll-gamma-lambda-seed{s}" for s in range(3)}),
-    ("γ = 0.995 with λ = 0.98, the same three runs resumed to 4 M steps",
+    ("**the headline**: the former one with γ = 0.995 and GAE λ = 0.98 (credit looking ahead "
+     "≈ 40 steps, not 16)", "`plateroll.yaml`", "2 M", dict(enumerate(_HEADLINE_SEEDS))),
+    ("the headline, the same three runs resumed to 4 M steps",
      "`plateroll_gamma_lambda.yaml`, 4 M", "4 M",
      {s: f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in range(3)}),
 )
