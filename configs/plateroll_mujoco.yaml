@@ -1,5 +1,5 @@
 # Issue 13, item 4: the former headline agent (plateroll_short.yaml,
-# checkpoints/ablations/plateroll-seed0) fine-tuned with PPO in MuJoCo physics
+# checkpoints/ablations/plateroll-short-seed0) fine-tuned with PPO in MuJoCo physics
 # (rollrl/PlateRollMuJoCo-v0: the same task, spaces and reward on MuJoCo's contacts).  Hypothesis:
 # its MuJoCo failures are contacts lost where its paths run along the friction cone's edge
 # (docs/results.md, *In MuJoCo physics*), which the analytic model cannot show it; PPO on MuJoCo's
@@ -16,7 +16,7 @@ ppo:
   n_steps: 256
   batch_size: 512
 train:
-  init_from: checkpoints/ablations/plateroll-seed0
+  init_from: checkpoints/ablations/plateroll-short-seed0
   total_timesteps: 200000
   n_envs: 8
   eval_every: 50000

@@ -4,7 +4,7 @@
 # shape coefficients), with PPO's default credit horizon: gamma 0.98, lambda 0.95 (advantages
 # look ahead about 1/(1 - gamma lambda) = 16 steps).  2 M steps.  Kept so that the ablations
 # measured against it (the configs that inherit it) still train what their agents were.
-# Agents: checkpoints/ablations/plateroll-seed0 (trained as plateroll-wide-clock-noshape),
+# Agents: checkpoints/ablations/plateroll-short-seed0 (trained as plateroll-wide-clock-noshape),
 # -seed1, -seed2 (trained as plateroll); identical but for the name.
 inherit: plateroll_wide_clock.yaml
 name: plateroll-short

@@ -172,7 +172,7 @@ def _mujoco_task(task: int, friction: float, **env):
     from rollrl.envs.mujoco_config import MuJoCoGripperConfig
     from rollrl.training import load_agent
 
-    run = Path(__file__).resolve().parents[1] / "checkpoints" / "ablations" / "plateroll-seed0"
+    run = Path(__file__).resolve().parents[1] / "checkpoints" / "ablations" / "plateroll-short-seed0"
     agent = load_agent(run)
     suite = get_suite("plateroll-mujoco-test")
     own = suite.override(agent.config.env.config, env)

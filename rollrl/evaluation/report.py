@@ -154,13 +154,15 @@ def _plateball_tight_test(ev: _Evidence) -> str:
 _MIXED = "ablations/plateroll-mixed-seed0"
 """An early headline agent (mixed set, no clock), whose folder holds the contenders' runs."""
 
-_FORMER = "ablations/plateroll-seed0"
+_FORMER = "ablations/plateroll-short-seed0"
 """The headline before the re-base onto γ = 0.995, λ = 0.98 (``plateroll_short.yaml``)."""
 
 
 def _plateroll_test(ev: _Evidence) -> str:
     e = "eval-plateroll-test"
     rows = [("agent: the headline (`plateroll.yaml`)", "plateroll-seed0", e, "agent"),
+            ("agent: the headline with the shape at degree 4 (`plateroll_shape.yaml`)",
+             "ablations/plateroll-shape-seed0", e, "agent"),
             ("agent: the former headline, γ = 0.98, λ = 0.95 (`plateroll_short.yaml`)", _FORMER,
              e, "agent"),
             ("agent: the former headline with the shape at degree 4 "
@@ -199,7 +201,7 @@ _HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-gamma-lambda-seed1",
 """The headline's three training seeds (seeds 1 and 2 trained as ``plateroll_gamma_lambda.yaml``,
 identical but for the name)."""
 
-_FORMER_SEEDS = (_FORMER, "ablations/plateroll-seed1", "ablations/plateroll-seed2")
+_FORMER_SEEDS = (_FORMER, "ablations/plateroll-short-seed1", "ablations/plateroll-short-seed2")
 
 
 def _plateroll_mujoco(ev: _Evidence) -> str:
@@ -445,6 +447,8 @@ _PLATEROLL_WIDE = (
     ("the headline, the same three runs resumed to 4 M steps",
      "`plateroll_gamma_lambda.yaml`, 4 M", "4 M",
      {s: f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in range(3)}),
+    ("the headline observing the shape at degree 4 (`shape_degree: 4`)",
+     "`plateroll_shape.yaml`", "2 M", {s: f"ablations/plateroll-shape-seed{s}" for s in range(3)}),
 )
 
 
