@@ -165,14 +165,14 @@ def test_eval_takes_env_arguments_but_not_the_suites_task(tmp_path):
 
 
 def _mujoco_task(task: int, friction: float, **env):
-    """The headline agent on plateroll-mujoco-test's task, MuJoCo's μ = ``friction``."""
+    """The former headline agent on plateroll-mujoco-test's task, MuJoCo's μ = ``friction``."""
     import dataclasses
     from pathlib import Path
 
     from rollrl.envs.mujoco_config import MuJoCoGripperConfig
     from rollrl.training import load_agent
 
-    run = Path(__file__).resolve().parents[1] / "checkpoints" / "ablations" / "plateroll-short-seed0"
+    run = Path(__file__).resolve().parents[1] / "checkpoints/ablations/plateroll-short-seed0"
     agent = load_agent(run)
     suite = get_suite("plateroll-mujoco-test")
     own = suite.override(agent.config.env.config, env)
@@ -192,7 +192,7 @@ def _mujoco_task(task: int, friction: float, **env):
 
 
 def test_in_mujoco_the_guard_keeps_the_contact_that_a_sudden_turn_down_loses():
-    """Task 3 at twice the friction (so the cone is not what fails): the headline agent's
+    """Task 3 at twice the friction (so the cone is not what fails): the former headline agent's
     second action turns the rising plate down; the 0.5 kg carriage under 5 N cannot follow and
     the tilted body falls away (docs/results.md, *In MuJoCo physics*).  With the carriage
     guard the same agent completes the task."""
