@@ -197,9 +197,10 @@ def _plateroll_sampled(ev: _Evidence) -> str:
 
 
 _HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-gamma-lambda-seed1",
-                   "ablations/plateroll-gamma-lambda-seed2")
-"""The headline's three training seeds (seeds 1 and 2 trained as ``plateroll_gamma_lambda.yaml``,
-identical but for the name)."""
+                   "ablations/plateroll-gamma-lambda-seed2",
+                   *(f"ablations/plateroll-seed{s}" for s in (3, 4, 5)))
+"""The headline's training seeds 0-5 (seeds 1 and 2 trained as ``plateroll_gamma_lambda.yaml``,
+identical but for the name; seeds 3-5 added after the re-base)."""
 
 _FORMER_SEEDS = (_FORMER, "ablations/plateroll-short-seed1", "ablations/plateroll-short-seed2")
 
@@ -297,7 +298,7 @@ def _plateroll_mujoco_guard(ev: _Evidence) -> str:
                 row += [_rate(c["success_rate"]), _g(c["final_error_median"]),
                         _m(c["plate_travel_median"])]
             body.append(row)
-        body.append([f"{agent}, mean ± std over the 3 seeds", _mean_std(rates[0]), "", "",
+        body.append([f"{agent}, mean ± std over the {len(runs)} seeds", _mean_std(rates[0]), "", "",
                      _mean_std(rates[1]), "", ""])
     return _table(("agent, `plateroll-mujoco-test` (200 episodes)", "success",
                    "final error median (rad)", "plate travel median (m)",
