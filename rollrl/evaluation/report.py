@@ -415,7 +415,7 @@ _PLATEROLL_WIDE = (
     ("… + the degree-4 shape in the world frame (`world_shape`)", "`plateroll_world.yaml`",
      "2 M", {0: "ablations/plateroll-world-seed0"}),
     ("the former headline resumed to 4 M steps", "`plateroll_short.yaml`, 4 M", "4 M",
-     {s: f"ablations/plateroll-4M-seed{s}" for s in (0, 1, 2)}),
+     {s: f"ablations/plateroll-short-4M-seed{s}" for s in (0, 1, 2)}),
     ("the former headline with 256 × 256 networks", "`plateroll_large.yaml`", "2 M",
      {0: "ablations/plateroll-large-seed0"}),
     ("the former headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_friction.yaml`",
