@@ -450,6 +450,8 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in range(3)}),
     ("the headline observing the shape at degree 4 (`shape_degree: 4`)",
      "`plateroll_shape.yaml`", "2 M", {s: f"ablations/plateroll-shape-seed{s}" for s in range(3)}),
+    ("the headline without the clock features (`clock_periods: []`)", "`plateroll_noclock.yaml`",
+     "2 M", {s: f"ablations/plateroll-noclock-seed{s}" for s in range(3)}),
 )
 
 
