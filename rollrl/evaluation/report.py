@@ -202,6 +202,11 @@ _HEADLINE_SEEDS = ("plateroll-seed0", "ablations/plateroll-gamma-lambda-seed1",
 """The headline's training seeds 0-5 (seeds 1 and 2 trained as ``plateroll_gamma_lambda.yaml``,
 identical but for the name; seeds 3-5 added after the re-base)."""
 
+_HEADLINE_4M_SEEDS = (*(f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in (0, 1, 2)),
+                      *(f"ablations/plateroll-4M-seed{s}" for s in (3, 4, 5)))
+"""The headline's six seeds resumed from 2 M to 4 M steps (``train.py --resume RUN --timesteps
+4000000`` on a copy of each run folder)."""
+
 _FORMER_SEEDS = (_FORMER, "ablations/plateroll-short-seed1", "ablations/plateroll-short-seed2")
 
 
@@ -253,10 +258,9 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         *(_full_row(f"headline agent (`plateroll.yaml`, seed {k}; 200 episodes)",
                     ev.contender(run, e + "-200", deterministic=True))
           for k, run in enumerate(_HEADLINE_SEEDS)),
-        *(_full_row(f"the headline resumed to 4 M steps "
-                    f"(`plateroll_gamma_lambda.yaml`, seed {k}; 200 episodes)",
-                    ev.contender(f"ablations/plateroll-gamma-lambda-4M-seed{k}", e + "-200",
-                                 deterministic=True)) for k in range(3)),
+        *(_full_row(f"the headline resumed to 4 M steps (seed {k}; 200 episodes)",
+                    ev.contender(run, e + "-200", deterministic=True))
+          for k, run in enumerate(_HEADLINE_4M_SEEDS)),
         _full_row("former headline agent (`plateroll_short.yaml`, seed 0; 200 episodes)",
                   ev.contender(_FORMER, e + "-200", deterministic=True)),
         _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",
@@ -445,9 +449,8 @@ _PLATEROLL_WIDE = (
      {s: f"ablations/plateroll-gamma-4M-seed{s}" for s in range(6)}),
     ("**the headline**: the former one with γ = 0.995 and GAE λ = 0.98 (credit looking ahead "
      "≈ 40 steps, not 16)", "`plateroll.yaml`", "2 M", dict(enumerate(_HEADLINE_SEEDS))),
-    ("the headline, the same three runs resumed to 4 M steps",
-     "`plateroll_gamma_lambda.yaml`, 4 M", "4 M",
-     {s: f"ablations/plateroll-gamma-lambda-4M-seed{s}" for s in range(3)}),
+    ("the headline, the same six runs resumed to 4 M steps", "`plateroll.yaml`, 4 M", "4 M",
+     dict(enumerate(_HEADLINE_4M_SEEDS))),
     ("the headline observing the shape at degree 4 (`shape_degree: 4`)",
      "`plateroll_shape.yaml`", "2 M", {s: f"ablations/plateroll-shape-seed{s}" for s in range(3)}),
     ("the headline without the clock features (`clock_periods: []`)", "`plateroll_noclock.yaml`",
