@@ -455,6 +455,8 @@ _PLATEROLL_WIDE = (
      "`plateroll_shape.yaml`", "2 M", {s: f"ablations/plateroll-shape-seed{s}" for s in range(3)}),
     ("the headline without the clock features (`clock_periods: []`)", "`plateroll_noclock.yaml`",
      "2 M", {s: f"ablations/plateroll-noclock-seed{s}" for s in range(3)}),
+    ("the headline + hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_oversample.yaml`",
+     "2 M", {s: f"ablations/plateroll-oversample-seed{s}" for s in range(6)}),
 )
 
 
