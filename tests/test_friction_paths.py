@@ -14,7 +14,11 @@ import numpy as np
 import pytest
 
 import rollrl  # noqa: F401
-from rollrl.dynamics.friction_paths import friction_bottleneck, upright_friction_ratios
+from rollrl.dynamics.friction_paths import (
+    friction_bottleneck,
+    friction_path,
+    upright_friction_ratios,
+)
 from rollrl.dynamics.plates_forces import GraspSpec
 from rollrl.errors import InvalidInputError
 from rollrl.geometry.analytic import Ellipsoid, Sphere
@@ -86,6 +90,56 @@ def test_the_bottleneck_with_the_weight_and_a_path_that_needs_none():
     assert friction_bottleneck(Sphere(0.03), [0, 0, 1], [1, 0, 0], g).value < 1e-12
 
 
+def _edge(subdivisions: int) -> float:
+    """The longest edge of the subdivided icosahedron (rad): the grid's step."""
+    from rollrl.dynamics.friction_paths import _grid
+    v, e = _grid(subdivisions)
+    return float(np.max(np.arccos(np.einsum("ei,ei->e", v[e[:, 0]], v[e[:, 1]]))))
+
+
+def test_the_friction_path_goes_round_through_the_middle_axis():
+    # Triaxial a > b > c, lying on c to standing on a: the direct way crosses the ridge at
+    # _peak(a, c) = 1.05, the way round through b (the closed forms above) reaches only the
+    # larger of its legs, 0.533; the path is that way, its largest ratio is the bottleneck.
+    a, b, c = 0.05, 0.03, 0.02
+    body = Ellipsoid([a, b, c])
+    start, goal = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    p = friction_path(body, start, goal, NO_WEIGHT)
+    expected = max(_peak(b, c), _peak(a, b))
+    assert abs(p.value - expected) <= 2 * friction_bottleneck(
+        body, start, goal, NO_WEIGHT, 4).grid_error + RIDGE
+    assert p.value == pytest.approx(friction_bottleneck(body, start, goal, NO_WEIGHT, 4).value,
+                                    abs=1e-12)
+    assert p.ratios.max() == pytest.approx(p.value, abs=1e-12) and p.value < 0.6 < _peak(a, c)
+    np.testing.assert_allclose(p.points[0], start, atol=1e-15)
+    np.testing.assert_allclose(p.points[-1], goal, atol=1e-15)
+    # ρ recomputed at the points, and the points a chain of grid neighbours
+    np.testing.assert_allclose(p.ratios, upright_friction_ratios(body, p.points, NO_WEIGHT),
+                               rtol=1e-12, atol=1e-15)
+    steps = np.arccos(np.clip(np.einsum("ki,ki->k", p.points[1:], p.points[:-1]), -1, 1))
+    assert steps.max() <= _edge(4) * (1 + 1e-9)
+    # Round towards b: the direct way (the x–z great circle, y = 0) crosses 1.05, so the path
+    # must leave it far: near the x–z plane ρ is within a grid step's slope of the ridge.
+    assert np.abs(p.points[:, 1]).max() > 0.5
+
+
+def test_the_friction_path_between_lying_poses_stays_in_the_valley():
+    # Prolate about x, lying to lying (turned about x): ρ = 0 on the great circle x = 0; the
+    # shortest path at the bottleneck keeps within a few grid steps of it, a quarter turn long.
+    body = Ellipsoid([0.05, 0.02, 0.02])
+    p = friction_path(body, [0, 0, 1], [0, 1, 0], NO_WEIGHT)
+    h = _edge(4)
+    assert np.abs(p.points[:, 0]).max() <= 2 * h
+    length = np.arccos(np.clip(np.einsum("ki,ki->k", p.points[1:], p.points[:-1]), -1, 1)).sum()
+    assert np.pi / 2 <= length <= np.pi / 2 * 1.15
+    # A sphere: every path is free; the shortest is the great circle's quarter, to the grid
+    # (paths along the icosahedron's edges are 6–11 % longer than the geodesic here).
+    s = friction_path(Sphere(0.03), [0, 0, 1], [1, 0, 0], NO_WEIGHT)
+    assert s.value < 1e-12
+    ls = np.arccos(np.clip(np.einsum("ki,ki->k", s.points[1:], s.points[:-1]), -1, 1)).sum()
+    assert np.pi / 2 <= ls <= np.pi / 2 * 1.15
+
+
 def test_bad_arguments_are_named():
     body = Sphere(0.03)
     with pytest.raises(InvalidInputError, match="n_start must be non-zero"):
@@ -95,6 +149,10 @@ def test_bad_arguments_are_named():
     for bad in (1, 8, 2.5):
         with pytest.raises(InvalidInputError, match=f"subdivisions .* got {bad}"):
             friction_bottleneck(body, [0, 0, 1], [1, 0, 0], NO_WEIGHT, subdivisions=bad)
+        with pytest.raises(InvalidInputError, match=f"subdivisions .* got {bad}"):
+            friction_path(body, [0, 0, 1], [1, 0, 0], NO_WEIGHT, subdivisions=bad)
+    with pytest.raises(InvalidInputError, match="n_goal must be non-zero"):
+        friction_path(body, [0, 0, 1], [0, 0, 0], NO_WEIGHT)
 
 
 def test_the_mesh_centroid():

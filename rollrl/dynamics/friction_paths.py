@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from rollrl._validation import as_array
 from rollrl.dynamics.plates_forces import GraspSpec, plate_contact_forces
@@ -42,7 +42,8 @@ from rollrl.errors import InvalidInputError
 from rollrl.geometry.mesh import icosphere
 from rollrl.geometry.surface import Surface
 
-__all__ = ["FrictionBottleneck", "friction_bottleneck", "upright_friction_ratios"]
+__all__ = ["FrictionBottleneck", "FrictionPath", "friction_bottleneck", "friction_path",
+           "upright_friction_ratios"]
 
 
 def _unit(name: str, n) -> np.ndarray:
@@ -152,9 +153,13 @@ def friction_bottleneck(surface: Surface, n_start, n_goal, grasp: GraspSpec,
                               abs(fine - coarse))
 
 
-def _bottleneck(surface: Surface, n0: np.ndarray, ng: np.ndarray, ends: np.ndarray,
-                grasp: GraspSpec, subdivisions: int) -> float:
-    """ρ* on one grid: the start and the goal join it through their nearest vertex."""
+def _vertex_graph(surface: Surface, n0: np.ndarray, ng: np.ndarray, ends: np.ndarray,
+                  grasp: GraspSpec, subdivisions: int):
+    """(directions [V + 2, 3], their ρ [V + 2], edges [E, 2], edge levels [E], ρ*) of one grid.
+
+    The start and the goal are the nodes V and V + 1, joined to their nearest vertex; an edge's
+    level is the larger ρ of its two ends; ρ* the least level joining the start to the goal.
+    """
     verts, edges = _grid(subdivisions)
     V = len(verts)
     rho = np.concatenate([upright_friction_ratios(surface, verts, grasp), ends])
@@ -177,4 +182,64 @@ def _bottleneck(surface: Surface, n0: np.ndarray, ng: np.ndarray, ends: np.ndarr
             hi = mid
         else:
             lo = mid + 1
-    return float(levels[lo])
+    return np.concatenate([verts, n0[None], ng[None]]), rho, edges, w, float(levels[lo])
+
+
+def _bottleneck(surface: Surface, n0: np.ndarray, ng: np.ndarray, ends: np.ndarray,
+                grasp: GraspSpec, subdivisions: int) -> float:
+    """ρ* on one grid: the start and the goal join it through their nearest vertex."""
+    return _vertex_graph(surface, n0, ng, ends, grasp, subdivisions)[4]
+
+
+@dataclass(frozen=True)
+class FrictionPath:
+    """A shortest rolling path of the up direction among those whose largest ratio is ρ*.
+
+    Attributes:
+        points: unit body-frame up directions [K, 3] from the start to the goal (the grid's
+            vertices between them).
+        ratios: ρ at each point [K].
+        value: ρ*, the largest of ``ratios`` (the bottleneck on this grid).
+    """
+
+    points: np.ndarray
+    ratios: np.ndarray
+    value: float
+
+
+def friction_path(surface: Surface, n_start, n_goal, grasp: GraspSpec,
+                  subdivisions: int = 4) -> FrictionPath:
+    """The shortest path (in angle) from ``n_start`` to ``n_goal`` whose ρ stays ≤ ρ*.
+
+    The path that a reorientation inside the friction cone can follow: among the grid's paths
+    whose every vertex has ρ at most the bottleneck ρ* (:func:`friction_bottleneck`; 1e-9 above
+    it, the round-off of equal levels), the one of least length along the grid's edges (scipy's
+    Dijkstra on the edges' angles; 6–11 % longer than the geodesic where every path is free).
+
+    Args:
+        surface: the body.
+        n_start: body-frame up direction at the start, [3].
+        n_goal: body-frame up direction of the goal, [3].
+        grasp: grasp force, weight and centre of mass (μ is not used).
+        subdivisions: of the icosahedron (4: 2,562 directions, edges ≈ 0.08 rad; 2 to 7).
+
+    Raises:
+        InvalidInputError: a zero direction, or subdivisions outside 2..7.
+    """
+    if not (isinstance(subdivisions, (int, np.integer)) and 2 <= subdivisions <= 7):
+        raise InvalidInputError(f"subdivisions must be an integer in 2..7, got {subdivisions!r}")
+    n0 = _unit("n_start", n_start).reshape(3)
+    ng = _unit("n_goal", n_goal).reshape(3)
+    ends = upright_friction_ratios(surface, np.stack([n0, ng]), grasp)
+    nodes, rho, edges, w, level = _vertex_graph(surface, n0, ng, ends, grasp, int(subdivisions))
+    keep = w <= level + 1e-9  # ρ* itself, not the round-off among equal levels (a sphere's ~1e-17)
+    e = edges[keep]
+    length = np.arccos(np.clip(np.einsum("ei,ei->e", nodes[e[:, 0]], nodes[e[:, 1]]), -1, 1))
+    N = len(nodes)
+    g = coo_matrix((np.maximum(length, 1e-12), (e[:, 0], e[:, 1])), shape=(N, N))
+    _, pred = dijkstra(g, directed=False, indices=N - 2, return_predecessors=True)
+    order = [N - 1]
+    while order[-1] != N - 2:
+        order.append(int(pred[order[-1]]))
+    order = np.array(order[::-1])
+    return FrictionPath(nodes[order], rho[order], level)
