@@ -31,6 +31,11 @@ quasi-static force ratio with the weight (``upright_friction_ratios`` of
 :mod:`rollrl.dynamics.friction_paths`), predicted along the step by the plates model's
 ω = d × (v + ġ e_z)/|d|², stays at most max(TAU, the ratio now) — does keeping the agent
 inside the cone at execution recover its MuJoCo losses?
+``--path-guard TAU`` (:class:`PathGuard`) replaces a blocked action instead by the step along
+the true body's friction path to the goal's up direction (where the cone's ridge is lowest,
+:func:`~rollrl.dynamics.friction_paths.friction_path`), and with ``--commit`` follows that path
+to the goal's up direction before handing back; ``--sensed`` runs it on what the gripper knows
+(its own streaming fit of degree ``--sensed-degree``, the estimated pose and goal).
 ``--trace I`` runs task I in MuJoCo and prints, for the last ``--trace-ms`` milliseconds before
 the episode ended, every physics step: both contacts' normal force and penetration, the upper
 contact's slip speed against the plate's speed, the friction ratio and the plate's vertical
@@ -55,9 +60,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import rollrl  # noqa: F401  (registers the envs)
-from rollrl.dynamics.friction_paths import upright_friction_ratios
+from rollrl.dynamics.friction_paths import friction_path, upright_friction_ratios
 from rollrl.dynamics.plates_forces import GraspSpec, contact_axis_ratio
 from rollrl.envs.mujoco_config import MuJoCoGripperConfig
+from rollrl.errors import RollrlError
 from rollrl.evaluation.headtohead import contender_config
 from rollrl.evaluation.suites import get_suite
 from rollrl.geometry.mesh import surface_mesh
@@ -110,16 +116,28 @@ class OracleGuard:
         self.specs: dict[str, GraspSpec] = {}
         self.guarded = 0
 
-    def _spec(self, obj) -> GraspSpec:
-        if obj.name not in self.specs:
-            mesh = surface_mesh(obj.surface, self.mj.mesh_subdivisions)
-            self.specs[obj.name] = GraspSpec(
-                grasp_force=self.core.physics.grasp_force, mu=self.mj.friction[0],
-                mass=self.mj.object_density * mesh.volume(), com=tuple(mesh.centroid()))
-        return self.specs[obj.name]
+    def reset(self) -> None:
+        """A new episode, before the env's reset (this guard keeps no state across steps)."""
 
-    def _worst_ratio(self, surface, spec, R, V) -> np.ndarray:
-        """The largest ratio along one step from R [3, 3] at plate velocities V [K, 2]."""
+    def _grasp(self, surface) -> GraspSpec:
+        """The grasp on a body: the env's force, MuJoCo's μ, the weight and centre of mass of
+        the body's mesh at MuJoCo's density."""
+        mesh = surface_mesh(surface, self.mj.mesh_subdivisions)
+        return GraspSpec(grasp_force=self.core.physics.grasp_force, mu=self.mj.friction[0],
+                         mass=self.mj.object_density * mesh.volume(), com=tuple(mesh.centroid()))
+
+    def _model(self):
+        """(body surface, grasp, orientation R [3, 3], goal's up direction n_g [3]) the guard
+        predicts with — here the truth; None: no model (the action passes)."""
+        phys = self.core.physics
+        obj = self.core.objects[int(phys.object_index[0])]
+        if obj.name not in self.specs:
+            self.specs[obj.name] = self._grasp(obj.surface)
+        return obj.surface, self.specs[obj.name], phys.rotation()[0], self.core.R_goal[0][2]
+
+    def _worst_ratio(self, surface, spec, R, V) -> tuple[np.ndarray, np.ndarray]:
+        """(the largest ratio along one step from R [3, 3] at plate velocities V [K, 2], the
+        body-frame up direction at the step's end [K, 3])."""
         K = len(V)
         Rs = np.repeat(R[None], K, axis=0)
         worst = np.zeros(K)
@@ -128,32 +146,134 @@ class OracleGuard:
             n = Rs[:, 2, :]  # Rᵀ e_z
             worst = np.maximum(worst, upright_friction_ratios(surface, n, spec))
             if j == self.substeps:
-                return worst
+                return worst, n
             d = np.einsum("kij,kj->ki", Rs, surface.support_point(n) - surface.support_point(-n))
             gdot = -np.einsum("ki,ki->k", d[:, :2], V) / d[:, 2]  # the plates model's ġ and ω
             w = np.cross(d, np.concatenate([V, gdot[:, None]], axis=1)) / np.einsum(
                 "ki,ki->k", d, d)[:, None]
             Rs = Rotation.from_rotvec(w * h).as_matrix() @ Rs
-        return worst
+        return worst, n
 
     def __call__(self, a: np.ndarray) -> np.ndarray:
-        phys = self.core.physics
-        obj = self.core.objects[int(phys.object_index[0])]
-        spec = self._spec(obj)
-        R = phys.rotation()[0]
+        model = self._model()
+        if model is None:
+            return a
+        surface, spec, R, _ = model
         r = float(np.linalg.norm(a))
         base = float(np.arctan2(a[1], a[0])) if r > 1e-9 else 0.0
         turns = base + self.TURNS[:, None]
         fan = max(r, 0.3) * np.stack([np.cos(turns), np.sin(turns)], axis=-1)[:, None, :] * \
             np.array(self.SCALES)[None, :, None]
         cand = np.clip(np.concatenate([a[None], np.zeros((1, 2)), fan.reshape(-1, 2)]), -1, 1)
-        rho = self._worst_ratio(obj.surface, spec, R, cand * self.core.task.max_speed)
-        now = upright_friction_ratios(obj.surface, R[2][None], spec)[0]
+        rho, _ = self._worst_ratio(surface, spec, R, cand * self.core.task.max_speed)
+        now = upright_friction_ratios(surface, R[2][None], spec)[0]
         ok = rho <= max(self.tau, now + 1e-9)
+        if ok[0]:
+            return cand[0]
+        self.guarded += 1
+        return self._fallback(a, cand, rho, ok, model, now)
+
+    def _fallback(self, a, cand, rho, ok, model, now) -> np.ndarray:
+        """A blocked action's replacement: the nearest allowed candidate, else the lowest."""
         dist = np.linalg.norm(cand - a, axis=1)
         i = int(np.flatnonzero(ok)[np.argmin(dist[ok])]) if ok.any() else int(np.argmin(rho))
-        self.guarded += i != 0
         return cand[i]
+
+
+class PathGuard(OracleGuard):
+    """``--path-guard``: a blocked action (as ``--oracle-guard``'s) is replaced by the step that
+    brings the up direction furthest along the friction path to the goal's
+    (:func:`~rollrl.dynamics.friction_paths.friction_path`: the shortest path whose ratio stays
+    at its bottleneck ρ*) without passing max(TAU, ρ now, ρ*) + 0.02; the target is the path's
+    first point 0.15 rad or more away.  With ``commit`` the guard, once it blocked an action,
+    follows the path until the up direction is within 0.25 rad of the goal's and then hands
+    back.  True shape, pose and goal: a diagnosis (does crossing the cone's ridge where it is
+    lowest recover the lost contacts?).
+    """
+
+    DIRECTIONS = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    LOOKAHEAD = 0.15  # rad
+    HANDBACK = 0.25  # rad
+
+    def __init__(self, core, tau: float, mj: MuJoCoGripperConfig, commit: bool = False):
+        super().__init__(core, tau, mj)
+        self.commit, self.following = bool(commit), False
+
+    def reset(self) -> None:
+        self.following = False
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        if self.following:
+            model = self._model()
+            if model is None:
+                return a
+            surface, spec, R, n_goal = model
+            if np.arccos(np.clip(R[2] @ n_goal, -1, 1)) < self.HANDBACK:
+                self.following = False
+            else:
+                self.guarded += 1
+                now = upright_friction_ratios(surface, R[2][None], spec)[0]
+                return self._fallback(a, None, None, None, model, now)
+        return super().__call__(a)
+
+    def _fallback(self, a, cand, rho, ok, model, now) -> np.ndarray:
+        self.following = self.commit
+        surface, spec, R, n_goal = model
+        fan = np.stack([np.cos(self.DIRECTIONS), np.sin(self.DIRECTIONS)], axis=-1)
+        cand = np.clip((fan[:, None, :] * np.array([1.0, 0.5, 0.25])[None, :, None])
+                       .reshape(-1, 2), -1, 1)
+        rho, n_end = self._worst_ratio(surface, spec, R, cand * self.core.task.max_speed)
+        path = friction_path(surface, R[2], n_goal, spec)
+        away = np.arccos(np.clip(path.points @ R[2], -1.0, 1.0))
+        far = np.flatnonzero(away >= self.LOOKAHEAD)
+        target = path.points[far[0] if len(far) else -1]
+        ok = rho <= max(self.tau, now, path.value) + 0.02
+        if not ok.any():
+            return cand[int(np.argmin(rho))]
+        miss = np.arccos(np.clip(n_end @ target, -1.0, 1.0))
+        return cand[int(np.flatnonzero(ok)[np.argmin(miss[ok])])]
+
+
+class SensingPathGuard(PathGuard):
+    """``--path-guard TAU --sensed``: :class:`PathGuard` on what the gripper knows — its own
+    streaming harmonic fit of degree ``degree`` (the same located contacts, in the estimate's
+    frame, that the env's reconstruction takes, whatever degree the agent observes), the
+    estimated rotation R̂ and the goal ΔR_g in that frame; MuJoCo's density for the weight.
+    Before the fit exists ((N + 1)² samples: the env adds two a step) or while it is not
+    convex, actions pass.
+    """
+
+    def __init__(self, core, tau: float, mj: MuJoCoGripperConfig, commit: bool = False,
+                 degree: int = 4):
+        from rollrl.reconstruction.streaming import SHStatistics
+
+        super().__init__(core, tau, mj, commit)
+        self.stats = SHStatistics(1, degree)
+        self.fits = 0
+        sensing = core.sensing
+        add = sensing._add
+
+        def fed(valid):  # the env's own samples, also into the guard's statistics
+            add(valid)
+            pts, mask = sensing.pose.body_points(sensing.upper, sensing.lower, valid)
+            self.stats.add(pts, mask)
+
+        sensing._add = fed  # diagnosis only: this env is the guard's
+
+    def reset(self) -> None:
+        super().reset()
+        self.stats.reset()
+
+    def _model(self):
+        try:
+            surface = self.stats.to_surface(0, self.core.sensing.config.shape_lambda,
+                                            convexity="raise", extrapolation="off")
+        except RollrlError:
+            return None
+        self.fits += 1
+        sensing = self.core.sensing
+        return (surface, self._grasp(surface), sensing.pose.R[0],
+                self.core.goal_rotation[0][2])
 
 
 def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) -> dict:
@@ -172,6 +292,8 @@ def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) 
     phys.step = traced
     try:
         seed, options = suite.episode(i, len(core.objects))
+        if guard is not None:
+            guard.reset()
         obs, info = env.reset(seed=seed, options=options)
         sim = phys._sim(0, int(phys.object_index[0]))
         R0 = phys.rotation()[0]
@@ -355,6 +477,18 @@ def main() -> None:
     ap.add_argument("--oracle-guard", type=float, default=None, metavar="TAU",
                     help="filter the agent's MuJoCo actions to keep the true force ratio ≤ TAU "
                          "(diagnosis; module doc)")
+    ap.add_argument("--path-guard", type=float, default=None, metavar="TAU",
+                    help="as --oracle-guard, a blocked action replaced by the step along the "
+                         "true body's friction path to the goal (diagnosis; PathGuard)")
+    ap.add_argument("--commit", action="store_true",
+                    help="--path-guard follows the path, once engaged, to the goal's up "
+                         "direction (PathGuard)")
+    ap.add_argument("--sensed", action="store_true",
+                    help="--path-guard on the gripper's own fit, estimated pose and goal "
+                         "instead of the truth (SensingPathGuard)")
+    ap.add_argument("--sensed-degree", type=int, default=4,
+                    help="degree of --sensed's fit ((N + 1)² samples, two a step, before it "
+                         "acts)")
     ap.add_argument("--trace", type=int, default=None, metavar="I",
                     help="print the physics steps before task I's end (first run only)")
     ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
@@ -394,8 +528,14 @@ def main() -> None:
         agent = load_agent(run)
         env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force, env)
         mj = []
-        guard = None if args.oracle_guard is None else OracleGuard(
-            env_m.unwrapped.core, args.oracle_guard, mj_config)
+        guard = None
+        if args.oracle_guard is not None:
+            guard = OracleGuard(env_m.unwrapped.core, args.oracle_guard, mj_config)
+        if args.path_guard is not None:
+            kind = SensingPathGuard if args.sensed else PathGuard
+            extra = {"degree": args.sensed_degree} if args.sensed else {}
+            guard = kind(env_m.unwrapped.core, args.path_guard, mj_config, commit=args.commit,
+                         **extra)
         for i in range(args.episodes):
             e = mujoco_episode(env_m, suite_m, agent, i, guard)
             r = e["ratio"]
@@ -406,7 +546,7 @@ def main() -> None:
             _mujoco_figures(run, mj, mu, t0)
             if guard is not None:
                 steps = sum(len(e["actions"]) for e in mj)
-                print(f"  oracle guard (ratio ≤ {args.oracle_guard:g}): changed {guard.guarded} "
+                print(f"  {type(guard).__name__} (ratio ≤ {guard.tau:g}): changed {guard.guarded} "
                       f"of {steps} actions")
         n_a = args.episodes if args.analytic_episodes is None else args.analytic_episodes
         cut = 0.9 * mu

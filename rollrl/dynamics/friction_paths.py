@@ -26,6 +26,8 @@ Notation (docs/design.md §3.2; :mod:`rollrl.dynamics.plates_forces` for the for
 bottleneck: the least threshold at which n₀'s and n_g's vertices are connected through vertices
 of ρ below it, by bisection over the sorted vertex values with scipy's connected components).
 It reports the change from the grid one subdivision coarser as its error estimate.
+:func:`friction_path` gives a path that attains it: the shortest chain of grid vertices from
+n₀ to n_g whose ρ stays at most ρ* (the way a reorientation inside the cone can go).
 """
 
 from __future__ import annotations
