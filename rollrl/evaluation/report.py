@@ -261,6 +261,18 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         *(_full_row(f"the headline resumed to 4 M steps (seed {k}; 200 episodes)",
                     ev.contender(run, e + "-200", deterministic=True))
           for k, run in enumerate(_HEADLINE_4M_SEEDS)),
+        _full_row("the true-shape continuation planner in MuJoCo (`--compare continuation`; "
+                  "200 episodes)", ev.contender("plateroll-seed0", e + "-continuation",
+                                                "continuation")),
+        *(_full_row(f"the headline + a friction cost (`plateroll_cone_cost.yaml`, seed {k}; "
+                    "200 episodes)",
+                    ev.contender(f"ablations/plateroll-cone-cost-seed{k}", e + "-200",
+                                 deterministic=True))
+          for k in range(3)),
+        _full_row("the headline + a friction limit 0.85 costing 10 (`plateroll_cone_limit.yaml`, "
+                  "seed 0; 200 episodes)",
+                  ev.contender("ablations/plateroll-cone-limit-seed0", e + "-200",
+                               deterministic=True)),
         _full_row("former headline agent (`plateroll_short.yaml`, seed 0; 200 episodes)",
                   ev.contender(_FORMER, e + "-200", deterministic=True)),
         _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",
@@ -456,6 +468,10 @@ _PLATEROLL_WIDE = (
      "2 M", {s: f"ablations/plateroll-noclock-seed{s}" for s in range(3)}),
     ("the headline + hard bodies 4× as often (`hard_weight: 4`)", "`plateroll_oversample.yaml`",
      "2 M", {s: f"ablations/plateroll-oversample-seed{s}" for s in range(6)}),
+    ("the headline + a friction cost (`reward: {friction: 5}`)", "`plateroll_cone_cost.yaml`",
+     "2 M", {s: f"ablations/plateroll-cone-cost-seed{s}" for s in range(3)}),
+    ("the headline + a friction limit of 0.85 whose end costs 10", "`plateroll_cone_limit.yaml`",
+     "2 M", {0: "ablations/plateroll-cone-limit-seed0"}),
 )
 
 
