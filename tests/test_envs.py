@@ -452,6 +452,68 @@ def test_planner_in_plate_roll_privileged():
     assert info["is_success"], (start, info["orientation_error"])
 
 
+def test_planner_friction_keeps_plans_inside_the_cone_with_the_weight():
+    """``PlannerConfig.friction``: the planner checks (and enforces) the cone of μ with the
+    body's weight at ``density``, the env's grasp force, and its mesh's centre of mass."""
+    from rollrl.envs.planner import PlannerConfig, _build_policy, _grasp
+    from rollrl.kinematics.plates import PlateBall
+    from rollrl.planning import OrientationGoal
+
+    axes = np.array([0.04, 0.03, 0.02])
+    plates = Plates(Ellipsoid(axes))
+    g = _grasp(plates, PlannerConfig(friction=0.7, density=1200.0), 4.0)
+    volume = 4.0 / 3.0 * np.pi * np.prod(axes)
+    # the mesh's volume: inscribed, below the ellipsoid's by its chord error (≈ 0.3 % here)
+    assert g.mu == 0.7 and g.enforce and g.grasp_force == 4.0
+    assert 0.995 * 1200.0 * volume < g.mass < 1200.0 * volume
+    np.testing.assert_allclose(g.com, 0.0, atol=1e-9)  # centrally symmetric mesh
+    ball = _grasp(PlateBall(0.03), PlannerConfig(friction=0.5, density=800.0), 5.0)
+    assert ball.mass == pytest.approx(800.0 * 4.0 / 3.0 * np.pi * 0.03 ** 3, rel=1e-14)
+    assert _grasp(plates, PlannerConfig(), 5.0) is None
+    # Through the config: a cone no rolling of this body fits is refused with the reason; a
+    # wide one plans, with the ratio along the plan (weight included) inside it.
+    x0 = plates.initial_state()
+    goal = OrientationGoal(np.array(  # 0.6 rad about y
+        [[np.cos(0.6), 0.0, np.sin(0.6)], [0.0, 1.0, 0.0], [-np.sin(0.6), 0.0, np.cos(0.6)]]))
+    for mu, ok in ((0.02, False), (1.0, True)):
+        policy = _build_policy(plates, PlannerConfig(friction=mu, horizon_steps=20), 0.05, 0.1,
+                               1e-4, 5.0)
+        assert policy.planner.grasp.mu == mu and policy.planner.grasp.mass > 0
+        plan = policy.planner.plan(x0, goal)
+        assert plan.success == ok, plan.reason
+        if ok:
+            assert plan.diagnostics["friction_ratio_max"] <= mu
+        else:
+            assert "friction cone violated" in plan.reason
+    for bad, match in (({"friction": 0.0}, "friction must be None or a finite μ > 0"),
+                       ({"friction": float("nan")}, "friction must be None"),
+                       ({"friction": "0.5"}, "friction must be None"),
+                       ({"density": 0.0}, "density must be a finite number > 0"),
+                       ({"friction": 0.5, "method": "shooting"}, "needs method 'continuation'")):
+        with pytest.raises(InvalidInputError, match=match):
+            PlannerConfig(**bad)
+
+
+def test_the_friction_contender_plans_in_the_cone_of_the_true_body():
+    from rollrl.evaluation.contenders import FRICTION_MU, make_contender
+
+    env = gym.make("rollrl/PlateRoll-v0", privileged=True, object_set="ellipsoids",
+                   goal_max_angle=1.0)
+    policy = make_contender("continuation-friction", env, horizon_steps=20)
+    obs, _ = env.reset(seed=2)
+    policy.predict(obs)
+    core = env.unwrapped.core
+    body = core.objects[int(core.physics.object_index[0])].surface
+    g = policy.policy.planner.grasp
+    assert g.mu == FRICTION_MU == 0.9 and g.enforce
+    assert g.grasp_force == core.physics.grasp_force
+    assert g.mass == pytest.approx(1000.0 * 4.0 / 3.0 * np.pi * np.prod(body.semi_axes),
+                                   rel=0.01)  # the mesh's chord error, ≈ 0.3 %
+    plain = make_contender("continuation", env, horizon_steps=20)
+    plain.predict(obs)
+    assert plain.policy.planner.grasp is None
+
+
 def test_planner_truth_is_the_oracle_planner_inside_a_sensing_env():
     """``planner={"truth": True}``: a privileged teacher in the env the student observes.
 

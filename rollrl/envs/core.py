@@ -155,7 +155,8 @@ class RollingCore:
                 max(degree_from_count(o.coefficients.shape[0]) for o in self.objects))
         self.planner = (
             None if planner is None
-            else InEnvPlanner(planner, B, task.dt, task.max_speed, task.success_threshold)
+            else InEnvPlanner(planner, B, task.dt, task.max_speed, task.success_threshold,
+                              physics.grasp_force)
         )
         self.layout = self._layout()
         # Per-sub-env episode state.

@@ -32,7 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollrl._validation import from_mapping
+from rollrl.dynamics.plates_forces import GraspSpec
 from rollrl.errors import InvalidInputError
+from rollrl.geometry.mesh import surface_mesh
 from rollrl.planning import (
     ContinuationConfig,
     ContinuationPlanner,
@@ -72,10 +74,31 @@ class PlannerConfig:
     """Plan from the true state with the true body, whatever the env observes (a privileged
     teacher: demonstrations for imitation of the true-shape planner, or a diagnosis); off, the
     planner sees what the agent sees (the estimate and the reconstruction)."""
+    friction: float | None = None
+    """Keep plans inside the friction cone of this μ (continuation only): the quasi-static force
+    ratio at both contacts along a plan, with the body's weight at ``density`` and the env's
+    grasp force, must stay ≤ μ, else the planner restarts from a new guess
+    (:class:`~rollrl.dynamics.plates_forces.GraspSpec` ``enforce``; docs/design.md §3.2).
+    The analytic physics holds contacts at any ratio, MuJoCo's only inside its cone
+    (``MuJoCoGripperConfig.friction``, μ = 1).  None: not checked."""
+    density: float = 1000.0
+    """The body's density (kg/m³) for its weight in the friction check (MuJoCo's default
+    ``object_density``); the mass is density × the volume of the planner's body's mesh."""
 
     def __post_init__(self):
         if not isinstance(self.truth, bool):
             raise InvalidInputError(f"planner truth must be true or false, got {self.truth!r}")
+        if self.friction is not None and not (isinstance(self.friction, (int, float)) and
+                                              np.isfinite(self.friction) and self.friction > 0):
+            raise InvalidInputError(f"planner friction must be None or a finite μ > 0, got "
+                                    f"{self.friction!r}")
+        if not (isinstance(self.density, (int, float)) and np.isfinite(self.density)
+                and self.density > 0):
+            raise InvalidInputError(f"planner density must be a finite number > 0 (kg/m³), got "
+                                    f"{self.density!r}")
+        if self.friction is not None and self.method != "continuation":
+            raise InvalidInputError(f"planner friction needs method 'continuation' (the shooting "
+                                    f"baseline does not check the cone), got {self.method!r}")
         if self.method not in METHODS:
             raise InvalidInputError(f"planner method must be one of {METHODS}, got "
                                     f"{self.method!r}")
@@ -104,15 +127,38 @@ class PlannerConfig:
         )
 
 
+def _grasp(model, config: PlannerConfig, grasp_force: float) -> GraspSpec | None:
+    """The friction check of ``config.friction`` on ``model``'s body (None without one).
+
+    Its weight and centre of mass from its mesh (a ball's in closed form) at ``config.density``.
+    """
+    if config.friction is None:
+        return None
+    surface = getattr(model, "surface", None)
+    if surface is None:  # the plate–ball: a homogeneous ball about its centre
+        mass, com = config.density * 4.0 / 3.0 * np.pi * float(model.radius) ** 3, (0.0, 0.0, 0.0)
+    else:
+        mesh = surface_mesh(surface, _MESH_SUBDIVISIONS)
+        mass, com = config.density * mesh.volume(), tuple(mesh.centroid())
+    return GraspSpec(grasp_force=grasp_force, mu=float(config.friction), mass=mass, com=com,
+                     enforce=True)
+
+
+_MESH_SUBDIVISIONS = 4
+"""Of the mesh that gives a body's volume and centroid for the friction check (5,120 faces: the
+volume 0.3–1 % below the body's on ellipsoids of aspect 1.3–4)."""
+
+
 def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
-                  tol: float) -> PlannerPolicy:
+                  tol: float, grasp_force: float) -> PlannerPolicy:
     basis = FourierBasis(model.n_inputs, config.harmonics, horizon=config.horizon_steps * dt)
     emap = EndpointMap(model, basis, n_steps=config.horizon_steps)
     if config.method == "shooting":
         planner = ShootingPlanner(emap, tol=tol, control_scale=0.5 * max_speed, seed=config.seed)
     else:
         planner = ContinuationPlanner(
-            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed), seed=config.seed
+            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed), seed=config.seed,
+            grasp=_grasp(model, config, grasp_force),
         )
     # Re-plans shrink the horizon towards the first plan's end; a shortest horizon of
     # replan_every steps lets the last plan run to its end (a longer one would restart the
@@ -134,10 +180,11 @@ class InEnvPlanner:
     """
 
     def __init__(self, config: PlannerConfig, num_envs: int, dt: float, max_speed: float,
-                 success_threshold: float):
+                 success_threshold: float, grasp_force: float = 5.0):
         self.config = config
         self.dt = dt
         self.max_speed = max_speed
+        self.grasp_force = grasp_force
         self.tol = config.tol if config.tol is not None else 0.1 * success_threshold
         self.policies: list[PlannerPolicy | None] = [None] * num_envs
         self.action = np.zeros((num_envs, 2))
@@ -145,7 +192,8 @@ class InEnvPlanner:
     def reset(self, rows, states: np.ndarray, goals: list, models: list) -> None:
         """Plan for the sub-envs ``rows`` from states [k, 17] to their goals with their models."""
         for i, r in enumerate(np.asarray(rows).tolist()):
-            policy = _build_policy(models[i], self.config, self.dt, self.max_speed, self.tol)
+            policy = _build_policy(models[i], self.config, self.dt, self.max_speed, self.tol,
+                                   self.grasp_force)
             policy.reset(states[i], goals[i])
             self.policies[r] = policy
         self.action[rows] = 0.0
@@ -187,6 +235,7 @@ class EnvPlannerPolicy:
         self.policy = _build_policy(
             core.planner_model(), self.config, core.task.dt, core.task.max_speed,
             self.config.tol if self.config.tol is not None else 0.1 * core.task.success_threshold,
+            core.core.physics.grasp_force,
         )
         self.policy.reset(core.estimated_state(), core.planner_goal())
         self._episode = core.episode_id
@@ -206,7 +255,7 @@ def planner_policy(env, **settings) -> EnvPlannerPolicy:
     Args:
         env: an env made by ``gymnasium.make("rollrl/PlateBall-v0")`` or PlateRoll.
         **settings: :class:`PlannerConfig` fields (method, mode, horizon_steps, harmonics,
-            replan_every, tol, seed); unknown names raise.
+            replan_every, tol, seed, truth, friction, density); unknown names raise.
 
     Example:
         >>> import gymnasium as gym, rollrl

@@ -6,6 +6,9 @@ state)``; :func:`make_contender` builds them by name:
 - ``agent``: the trained checkpoint, in the suite's env (sensing observations for PlateRoll);
 - ``continuation``: the continuation planner, open loop, on the true model (the oracle), in a
   privileged env (true state and shape);
+- ``continuation-friction``: the oracle keeping its plans inside the friction cone of μ =
+  :data:`FRICTION_MU` with the body's weight (``PlannerConfig.friction``: what MuJoCo's
+  contacts need and the analytic ones do not);
 - ``continuation-reconstructed``: open loop on the reconstructed shape and estimated pose;
 - ``continuation-replan``: re-plans from the estimated state every 5 steps, on the
   reconstruction as it improves;
@@ -32,6 +35,7 @@ from rollrl.errors import InvalidInputError
 CONTENDERS = (
     "agent",
     "continuation",
+    "continuation-friction",
     "continuation-reconstructed",
     "continuation-replan",
     "shooting",
@@ -48,11 +52,20 @@ class ContenderSpec:
     privileged: bool
     planner: str | None = None
     mode: str = "open_loop"
+    friction: float | None = None
+    """μ of the friction cone the planner keeps its plans in (None: not checked)."""
+
+
+FRICTION_MU = 0.9
+"""The cone ``continuation-friction`` plans in: a tenth inside MuJoCo's μ = 1, the margin for the
+quasi-static model (no inertia, point contacts) and the contact model's softness."""
 
 
 _SPECS = {
     "agent": ContenderSpec("agent", False),
     "continuation": ContenderSpec("continuation", True, "continuation", "open_loop"),
+    "continuation-friction": ContenderSpec("continuation-friction", True, "continuation",
+                                           "open_loop", FRICTION_MU),
     "continuation-reconstructed": ContenderSpec(
         "continuation-reconstructed", False, "continuation", "open_loop"
     ),
@@ -116,4 +129,6 @@ def make_contender(name: str, env, agent=None, seed: int = 0, horizon_steps: int
     settings = {"mode": s.mode, "horizon_steps": horizon_steps, "seed": seed}
     if s.planner != "continuation":
         settings["method"] = s.planner
+    if s.friction is not None:
+        settings["friction"] = s.friction
     return planner_policy(env, **settings)
