@@ -36,6 +36,8 @@ the true body's friction path to the goal's up direction (where the cone's ridge
 :func:`~rollrl.dynamics.friction_paths.friction_path`), and with ``--commit`` follows that path
 to the goal's up direction before handing back; ``--sensed`` runs it on what the gripper knows
 (its own streaming fit of degree ``--sensed-degree``, the estimated pose and goal).
+``--path-then-plan`` runs, instead of the agent, the privileged :class:`PathThenPlan` (a plan
+inside the cone, else the friction path first and a plan from there).
 ``--trace I`` runs task I in MuJoCo and prints, for the last ``--trace-ms`` milliseconds before
 the episode ended, every physics step: both contacts' normal force and penetration, the upper
 contact's slip speed against the plate's speed, the friction ratio and the plate's vertical
@@ -79,14 +81,16 @@ def angle(R: np.ndarray) -> float:
 
 
 def make_env(suite_name: str, run: Path, mujoco_config: MuJoCoGripperConfig | None = None,
-             grasp_force: float | None = None, env: dict | None = None):
+             grasp_force: float | None = None, env: dict | None = None,
+             contender: str = "agent"):
     """(env, suite) for a suite with a run folder's own env arguments (the suite pins the task),
-    with the flat env arguments ``env`` replaced (``--env``, as eval.py's)."""
+    with the flat env arguments ``env`` replaced (``--env``, as eval.py's), as ``contender``
+    sees it (a planner's privileged env)."""
     suite = get_suite(suite_name)
     own = load_config(run / "config.yaml", check_env=False).env.config
     if env:
         own = suite.override(own, env)
-    config = contender_config(suite, "agent", own)
+    config = contender_config(suite, contender, own)
     if grasp_force is not None:  # a test of the cause; the suites keep theirs
         config = dataclasses.replace(config, physics=dataclasses.replace(
             config.physics, grasp_force=grasp_force))
@@ -276,6 +280,47 @@ class SensingPathGuard(PathGuard):
                 self.core.goal_rotation[0][2])
 
 
+class PathThenPlan:
+    """``--path-then-plan``: a privileged policy (true shape and state, no agent) that plans
+    inside the cone, crossing its ridge where it is lowest when it must: at the start it plans
+    with ``continuation-friction`` (μ = 0.9) and runs that plan open loop if it is inside the
+    cone; if not, it steps the up direction along the true body's friction path
+    (:class:`PathGuard`'s step, bounded by max(ρ now, ρ*) + 0.02) until it is within 0.25 rad of
+    the goal's, then plans the rest from the true state there (run open loop whatever its
+    margin).  Does a route planned inside the cone for the whole reorientation hold in MuJoCo?
+    """
+
+    def __init__(self, env, mj: MuJoCoGripperConfig, horizon_steps: int = 40):
+        from rollrl.evaluation.contenders import make_contender
+
+        self.guard = PathGuard(env.unwrapped.core, 0.0, mj)
+        self.planner = make_contender("continuation-friction", env, horizon_steps=horizon_steps)
+        self.planned = self.started = False
+        self.path_steps = 0
+        self.direct = 0  # episodes whose direct plan was inside the cone
+
+    def reset(self) -> None:
+        self.planned = False
+        self.started = False
+
+    def predict(self, obs, deterministic: bool = True):
+        if not self.started:  # the direct plan, kept if it is inside the cone
+            self.started = True
+            self.planner.reset()
+            self.planned = bool(self.planner.policy.plan.success)
+            self.direct += self.planned
+        if not self.planned:
+            model = self.guard._model()
+            surface, spec, R, n_goal = model
+            if np.arccos(np.clip(R[2] @ n_goal, -1.0, 1.0)) >= PathGuard.HANDBACK:
+                self.path_steps += 1
+                now = upright_friction_ratios(surface, R[2][None], spec)[0]
+                return self.guard._fallback(None, None, None, None, model, now), None
+            self.planner.reset()  # from the true state now to the goal
+            self.planned = True
+        return self.planner.predict(obs)
+
+
 def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) -> dict:
     """Episode i of the MuJoCo suite, closed loop, with the per-step figures of the module doc."""
     core = env.unwrapped.core
@@ -294,6 +339,8 @@ def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) 
         seed, options = suite.episode(i, len(core.objects))
         if guard is not None:
             guard.reset()
+        if hasattr(agent, "reset"):
+            agent.reset()
         obs, info = env.reset(seed=seed, options=options)
         sim = phys._sim(0, int(phys.object_index[0]))
         R0 = phys.rotation()[0]
@@ -313,7 +360,8 @@ def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) 
             R = phys.rotation()[0]
             rolled += angle(R @ R_prev.T)
             R_prev = R
-            drift.append(angle(core.sensing.pose.R[0].T @ (R @ R0.T)))
+            drift.append(np.nan if core.sensing is None else  # a privileged env: no estimate
+                         angle(core.sensing.pose.R[0].T @ (R @ R0.T)))
             done = terminated or truncated
     finally:
         phys.step = step
@@ -489,6 +537,10 @@ def main() -> None:
     ap.add_argument("--sensed-degree", type=int, default=4,
                     help="degree of --sensed's fit ((N + 1)² samples, two a step, before it "
                          "acts)")
+    ap.add_argument("--path-then-plan", action="store_true",
+                    help="instead of the agent, the privileged PathThenPlan policy: the true "
+                         "body's friction path to the goal's up direction, then "
+                         "continuation-friction (diagnosis; MuJoCo runs only)")
     ap.add_argument("--trace", type=int, default=None, metavar="I",
                     help="print the physics steps before task I's end (first run only)")
     ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
@@ -526,7 +578,10 @@ def main() -> None:
     for run in args.runs:
         t0 = time.perf_counter()
         agent = load_agent(run)
-        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force, env)
+        env_m, suite_m = make_env("plateroll-mujoco-test", run, mj_config, args.grasp_force, env,
+                                  "continuation-friction" if args.path_then_plan else "agent")
+        if args.path_then_plan:
+            agent = PathThenPlan(env_m, mj_config)
         mj = []
         guard = None
         if args.oracle_guard is not None:
@@ -544,6 +599,9 @@ def main() -> None:
             mj.append(e)
         if mj:
             _mujoco_figures(run, mj, mu, t0)
+            if isinstance(agent, PathThenPlan):
+                print(f"  PathThenPlan: direct plan inside the cone in {agent.direct} of "
+                      f"{len(mj)} episodes; {agent.path_steps} steps along friction paths")
             if guard is not None:
                 steps = sum(len(e["actions"]) for e in mj)
                 print(f"  {type(guard).__name__} (ratio ≤ {guard.tau:g}): changed {guard.guarded} "
