@@ -488,6 +488,7 @@ def test_planner_friction_keeps_plans_inside_the_cone_with_the_weight():
     for bad, match in (({"friction": 0.0}, "friction must be None or a finite μ > 0"),
                        ({"friction": float("nan")}, "friction must be None"),
                        ({"friction": "0.5"}, "friction must be None"),
+                       ({"friction": True}, "friction must be None"),
                        ({"density": 0.0}, "density must be a finite number > 0"),
                        ({"friction": 0.5, "method": "shooting"}, "needs method 'continuation'")):
         with pytest.raises(InvalidInputError, match=match):

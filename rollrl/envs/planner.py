@@ -88,12 +88,13 @@ class PlannerConfig:
     def __post_init__(self):
         if not isinstance(self.truth, bool):
             raise InvalidInputError(f"planner truth must be true or false, got {self.truth!r}")
-        if self.friction is not None and not (isinstance(self.friction, (int, float)) and
-                                              np.isfinite(self.friction) and self.friction > 0):
+        if self.friction is not None and not (
+                isinstance(self.friction, (int, float)) and not isinstance(self.friction, bool)
+                and np.isfinite(self.friction) and self.friction > 0):
             raise InvalidInputError(f"planner friction must be None or a finite μ > 0, got "
                                     f"{self.friction!r}")
-        if not (isinstance(self.density, (int, float)) and np.isfinite(self.density)
-                and self.density > 0):
+        if not (isinstance(self.density, (int, float)) and not isinstance(self.density, bool)
+                and np.isfinite(self.density) and self.density > 0):
             raise InvalidInputError(f"planner density must be a finite number > 0 (kg/m³), got "
                                     f"{self.density!r}")
         if self.friction is not None and self.method != "continuation":
@@ -177,6 +178,7 @@ class InEnvPlanner:
         dt: the env's control period (s).
         max_speed: the env's action scale (m/s).
         success_threshold: the env's success threshold (rad), for the default tolerance.
+        grasp_force: the env's grasp force (N), for ``config.friction``'s check.
     """
 
     def __init__(self, config: PlannerConfig, num_envs: int, dt: float, max_speed: float,
