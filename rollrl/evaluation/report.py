@@ -278,6 +278,16 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                   "seed 0; 200 episodes)",
                   ev.contender("ablations/plateroll-cone-limit-seed0", e + "-200",
                                deterministic=True)),
+        *(_full_row(f"the headline after imitation of the true-shape planner "
+                    f"(`plateroll_imitation_long.yaml`, seed {k}; 200 episodes)",
+                    ev.contender(f"ablations/plateroll-imitation-long-seed{k}", e + "-200",
+                                 deterministic=True))
+          for k in _IMITATION_SEEDS),
+        *(_full_row(f"… of the planner kept inside the friction cone "
+                    f"(`plateroll_imitation_friction.yaml`, seed {k}; 200 episodes)",
+                    ev.contender(f"ablations/plateroll-imitation-friction-seed{k}", e + "-200",
+                                 deterministic=True))
+          for k in _IMITATION_SEEDS),
         _full_row("former headline agent (`plateroll_short.yaml`, seed 0; 200 episodes)",
                   ev.contender(_FORMER, e + "-200", deterministic=True)),
         _full_row("it fine-tuned in MuJoCo, 200 k steps (`plateroll_mujoco.yaml`; 200 episodes)",
@@ -407,6 +417,10 @@ def _plateroll_seeds(ev: _Evidence) -> str:
                    "`plateroll-test-wide` per seed"), body)
 
 
+_IMITATION_SEEDS = (0, 1)
+"""Seeds of the imitation runs at the headline's horizon (plateroll_imitation_long.yaml,
+plateroll_imitation_friction.yaml) that the tables show."""
+
 _WIDE_SUITES = ("plateroll-test", "plateroll-test-wide", "plateroll-test-hard")
 
 _PLATEROLL_WIDE = (
@@ -477,6 +491,12 @@ _PLATEROLL_WIDE = (
      "2 M", {s: f"ablations/plateroll-cone-cost-seed{s}" for s in range(3)}),
     ("the headline + a friction limit of 0.85 whose end costs 10", "`plateroll_cone_limit.yaml`",
      "2 M", {0: "ablations/plateroll-cone-limit-seed0"}),
+    ("the headline after imitation of the true-shape planner (40 k steps, σ₀ = e⁻¹)",
+     "`plateroll_imitation_long.yaml`", "2 M",
+     {s: f"ablations/plateroll-imitation-long-seed{s}" for s in _IMITATION_SEEDS}),
+    ("… of the true-shape planner kept inside the friction cone (`friction: 0.9`)",
+     "`plateroll_imitation_friction.yaml`", "2 M",
+     {s: f"ablations/plateroll-imitation-friction-seed{s}" for s in _IMITATION_SEEDS}),
 )
 
 
