@@ -211,18 +211,26 @@ class PathGuard(OracleGuard):
             model = self._model()
             if model is None:
                 return a
-            surface, spec, R, n_goal = model
-            if np.arccos(np.clip(R[2] @ n_goal, -1, 1)) < self.HANDBACK:
+            if self.near_goal(model):
                 self.following = False
             else:
                 self.guarded += 1
-                now = upright_friction_ratios(surface, R[2][None], spec)[0]
-                return self._fallback(a, None, None, None, model, now)
+                return self.step_along_path(model)
         return super().__call__(a)
 
     def _fallback(self, a, cand, rho, ok, model, now) -> np.ndarray:
         self.following = self.commit
+        return self.step_along_path(model)
+
+    def near_goal(self, model) -> bool:
+        """The model's up direction within ``HANDBACK`` of the goal's."""
+        _, _, R, n_goal = model
+        return bool(np.arccos(np.clip(R[2] @ n_goal, -1.0, 1.0)) < self.HANDBACK)
+
+    def step_along_path(self, model) -> np.ndarray:
+        """The step along the model's friction path from now to the goal's up direction."""
         surface, spec, R, n_goal = model
+        now = upright_friction_ratios(surface, R[2][None], spec)[0]
         fan = np.stack([np.cos(self.DIRECTIONS), np.sin(self.DIRECTIONS)], axis=-1)
         cand = np.clip((fan[:, None, :] * np.array([1.0, 0.5, 0.25])[None, :, None])
                        .reshape(-1, 2), -1, 1)
@@ -311,11 +319,9 @@ class PathThenPlan:
             self.direct += self.planned
         if not self.planned:
             model = self.guard._model()
-            surface, spec, R, n_goal = model
-            if np.arccos(np.clip(R[2] @ n_goal, -1.0, 1.0)) >= PathGuard.HANDBACK:
+            if not self.guard.near_goal(model):
                 self.path_steps += 1
-                now = upright_friction_ratios(surface, R[2][None], spec)[0]
-                return self.guard._fallback(None, None, None, None, model, now), None
+                return self.guard.step_along_path(model), None
             self.planner.reset()  # from the true state now to the goal
             self.planned = True
         return self.planner.predict(obs)

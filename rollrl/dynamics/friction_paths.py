@@ -129,6 +129,15 @@ def _grid(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return _GRIDS[subdivisions]
 
 
+def _endpoints(surface: Surface, n_start, n_goal, grasp: GraspSpec, subdivisions):
+    """The checked arguments of a start-to-goal query: (n₀ [3], n_g [3], their ρ [2])."""
+    if not (isinstance(subdivisions, (int, np.integer)) and 2 <= subdivisions <= 7):
+        raise InvalidInputError(f"subdivisions must be an integer in 2..7, got {subdivisions!r}")
+    n0 = _unit("n_start", n_start).reshape(3)
+    ng = _unit("n_goal", n_goal).reshape(3)
+    return n0, ng, upright_friction_ratios(surface, np.stack([n0, ng]), grasp)
+
+
 def friction_bottleneck(surface: Surface, n_start, n_goal, grasp: GraspSpec,
                         subdivisions: int = 5) -> FrictionBottleneck:
     """ρ* for bringing the up direction from ``n_start`` to ``n_goal`` (module doc).
@@ -144,11 +153,7 @@ def friction_bottleneck(surface: Surface, n_start, n_goal, grasp: GraspSpec,
     Raises:
         InvalidInputError: a zero direction, or subdivisions outside 2..7.
     """
-    if not (isinstance(subdivisions, (int, np.integer)) and 2 <= subdivisions <= 7):
-        raise InvalidInputError(f"subdivisions must be an integer in 2..7, got {subdivisions!r}")
-    n0 = _unit("n_start", n_start).reshape(3)
-    ng = _unit("n_goal", n_goal).reshape(3)
-    ends = upright_friction_ratios(surface, np.stack([n0, ng]), grasp)
+    n0, ng, ends = _endpoints(surface, n_start, n_goal, grasp, subdivisions)
     fine, coarse = (_bottleneck(surface, n0, ng, ends, grasp, s)
                     for s in (int(subdivisions), int(subdivisions) - 1))
     return FrictionBottleneck(fine, float(ends[0]), float(ends[1]), float(grasp.mu),
@@ -228,11 +233,7 @@ def friction_path(surface: Surface, n_start, n_goal, grasp: GraspSpec,
     Raises:
         InvalidInputError: a zero direction, or subdivisions outside 2..7.
     """
-    if not (isinstance(subdivisions, (int, np.integer)) and 2 <= subdivisions <= 7):
-        raise InvalidInputError(f"subdivisions must be an integer in 2..7, got {subdivisions!r}")
-    n0 = _unit("n_start", n_start).reshape(3)
-    ng = _unit("n_goal", n_goal).reshape(3)
-    ends = upright_friction_ratios(surface, np.stack([n0, ng]), grasp)
+    n0, ng, ends = _endpoints(surface, n_start, n_goal, grasp, subdivisions)
     nodes, rho, edges, w, level = _vertex_graph(surface, n0, ng, ends, grasp, int(subdivisions))
     keep = w <= level + 1e-9  # ρ* itself, not the round-off among equal levels (a sphere's ~1e-17)
     e = edges[keep]
