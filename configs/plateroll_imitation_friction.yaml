@@ -7,12 +7,14 @@
 # observes; hard bodies 4x as often in the demonstrations, the exploration noise from
 # sigma = e^-1 (as plateroll_imitation.yaml).  Hypothesis: the clone starts PPO on routes inside
 # the cone, which the analytic env does not punish it for keeping.  The control without the
-# cone is plateroll_imitation_long.yaml.  2 M PPO steps.
+# cone is plateroll_imitation_long.yaml.  2 M PPO steps.  The committed agents were trained
+# before the planner's friction repair (friction_repair: false keeps that planner).
 inherit: plateroll.yaml
 name: plateroll-imitation-friction
 imitation:
   demo_steps: 40000
-  planner: {method: continuation, mode: open_loop, horizon_steps: 40, truth: true, friction: 0.9}
+  planner: {method: continuation, mode: open_loop, horizon_steps: 40, truth: true, friction: 0.9,
+            friction_repair: false}
   env: {hard_weight: 4}
 policy:
   log_std_init: -1.0

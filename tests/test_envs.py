@@ -479,6 +479,12 @@ def test_planner_friction_keeps_plans_inside_the_cone_with_the_weight():
         policy = _build_policy(plates, PlannerConfig(friction=mu, horizon_steps=20), 0.05, 0.1,
                                1e-4, 5.0)
         assert policy.planner.grasp.mu == mu and policy.planner.grasp.mass > 0
+        # the repair is on, within the env's plate speed (0.1 m/s here); off on request
+        assert policy.planner.config.friction_iters > 0
+        assert policy.planner.config.max_speed == 0.1
+        off = _build_policy(plates, PlannerConfig(friction=mu, friction_repair=False), 0.05,
+                            0.1, 1e-4, 5.0)
+        assert off.planner.config.friction_iters == 0
         plan = policy.planner.plan(x0, goal)
         assert plan.success == ok, plan.reason
         if ok:
@@ -490,6 +496,7 @@ def test_planner_friction_keeps_plans_inside_the_cone_with_the_weight():
                        ({"friction": "0.5"}, "friction must be None"),
                        ({"friction": True}, "friction must be None"),
                        ({"density": 0.0}, "density must be a finite number > 0"),
+                       ({"friction_repair": 1}, "friction_repair must be true or false"),
                        ({"friction": 0.5, "method": "shooting"}, "needs method 'continuation'")):
         with pytest.raises(InvalidInputError, match=match):
             PlannerConfig(**bad)

@@ -154,12 +154,64 @@ def test_planner_enforces_the_cone():
     assert loose.success and loose.diagnostics["friction_margin"] > 0
 
 
+def _yaw_task(mu, **config):
+    """A turn of 1 rad about the plates' normal (loops: the ratio is 0 at both ends and 0.72 at
+    its peak on the plain plan) with the cone μ enforced, without restarts."""
+    plates = Plates(Ellipsoid(AXES))
+    em = EndpointMap(plates, FourierBasis(2, 2, 1.0), n_steps=20)
+    x0 = plates.initial_state()
+    goal = OrientationGoal(quat_to_matrix(np.array([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])))
+    grasp = GraspSpec(5.0, mu, mass=0.1, enforce=True)
+    cfg = ContinuationConfig(tol=1e-4, restarts=0, **config)
+    return ContinuationPlanner(em, cfg, grasp=grasp).plan(x0, goal), plates, x0, grasp, goal
+
+
+def test_planner_repairs_a_plan_that_leaves_the_cone():
+    """The null-space repair moves a converged plan inside the cone, the goal still reached.
+
+    Checked independently: the plan's controls executed afresh from x₀ (``plan_friction_report``
+    with x₀) stay inside μ, and the endpoint's error is within the tolerance.  Without the
+    repair the same plan is refused at its peak ratio.
+    """
+    mu = 0.5
+    plain, *_ = _yaw_task(mu, friction_iters=0)
+    assert not plain.success and "friction cone violated" in plain.reason
+    peak = plain.diagnostics["friction_ratio_max"]
+    assert peak > 1.3 * mu  # the plain plan is far outside
+    plan, plates, x0, grasp, goal = _yaw_task(mu)
+    assert plan.success, plan.reason
+    assert plan.diagnostics["friction_steps"] >= 1
+    executed = plan_friction_report(plan, plates, x0, grasp)
+    assert executed.feasible and executed.max_ratio <= mu
+    x = np.atleast_2d(x0)
+    for u, n in zip(plan.controls, plan.substeps, strict=True):
+        x = plates.step(x, u[None], plan.dt, int(n))
+    assert goal.errors(plates, x)["orientation_error"][0] < 1e-4
+    # Unbounded, the repair speeds the plates up (0.14 → 0.55 m/s here); with the plates' speed
+    # bound among its rows it finds a plan inside both.
+    assert np.abs(plan.controls).max() > 0.3
+    bounded, *_ = _yaw_task(mu, max_speed=0.2)
+    assert bounded.success, bounded.reason
+    assert np.abs(bounded.controls).max() <= 0.2
+    assert bounded.diagnostics["friction_ratio_max"] <= mu
+    # μ = 0.3 is out of the repair's reach here: refused, and the plan returned is the least
+    # outside the cone it found (below the plain plan's peak), still converged on the goal.
+    tight, *_ = _yaw_task(0.3)
+    assert not tight.success and "least outside of 1 attempts" in tight.reason
+    assert 0.3 < tight.diagnostics["friction_ratio_max"] < peak - 0.1
+    assert tight.diagnostics["residual"] < 1e-4
+
+
 def test_bad_grasps_are_rejected():
     for mu in (0.0, -0.5, np.nan):
         with pytest.raises(InvalidInputError, match="friction coefficient"):
             GraspSpec(5.0, mu)
     with pytest.raises(InvalidInputError):
         GraspSpec(0.0, 0.5)
+    for bad in ({"friction_iters": -1}, {"friction_target": 0.0}, {"friction_target": 1.5},
+                {"max_speed": 0.0}):
+        with pytest.raises(InvalidInputError, match=next(iter(bad))):
+            ContinuationConfig(**bad)
     with pytest.raises(InvalidInputError, match="contacts are lost"):
         plate_contact_forces(np.array([[0, 0, 0.04]]), np.zeros((1, 3)), -1.0)
     with pytest.raises(InvalidInputError, match="above"):

@@ -81,13 +81,20 @@ class PlannerConfig:
     (:class:`~rollrl.dynamics.plates_forces.GraspSpec` ``enforce``; docs/design.md §3.2).
     The analytic physics holds contacts at any ratio, MuJoCo's only inside its cone
     (``MuJoCoGripperConfig.friction``, μ = 1).  None: not checked."""
+    friction_repair: bool = True
+    """With ``friction``: move a converged plan that leaves the cone back inside it (and inside
+    the plates' speed bound) before a restart (``ContinuationConfig.friction_iters``, docs/
+    design.md §3.8); false: restart at once, the planner before the repair (which trained the
+    committed ``plateroll_imitation_friction.yaml`` agents)."""
     density: float = 1000.0
     """The body's density (kg/m³) for its weight in the friction check (MuJoCo's default
     ``object_density``); the mass is density × the volume of the planner's body's mesh."""
 
     def __post_init__(self):
-        if not isinstance(self.truth, bool):
-            raise InvalidInputError(f"planner truth must be true or false, got {self.truth!r}")
+        for name in ("truth", "friction_repair"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidInputError(f"planner {name} must be true or false, got "
+                                        f"{getattr(self, name)!r}")
         if self.friction is not None and not (
                 isinstance(self.friction, (int, float)) and not isinstance(self.friction, bool)
                 and np.isfinite(self.friction) and self.friction > 0):
@@ -158,7 +165,10 @@ def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
         planner = ShootingPlanner(emap, tol=tol, control_scale=0.5 * max_speed, seed=config.seed)
     else:
         planner = ContinuationPlanner(
-            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed), seed=config.seed,
+            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed, max_speed=max_speed,
+                                     friction_iters=ContinuationConfig.friction_iters
+                                     if config.friction_repair else 0),
+            seed=config.seed,
             grasp=_grasp(model, config, grasp_force),
         )
     # Re-plans shrink the horizon towards the first plan's end; a shortest horizon of
@@ -257,7 +267,8 @@ def planner_policy(env, **settings) -> EnvPlannerPolicy:
     Args:
         env: an env made by ``gymnasium.make("rollrl/PlateBall-v0")`` or PlateRoll.
         **settings: :class:`PlannerConfig` fields (method, mode, horizon_steps, harmonics,
-            replan_every, tol, seed, truth, friction, density); unknown names raise.
+            replan_every, tol, seed, truth, friction, friction_repair, density); unknown names
+            raise.
 
     Example:
         >>> import gymnasium as gym, rollrl

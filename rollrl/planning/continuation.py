@@ -18,9 +18,15 @@ refinement drives |r| below the tolerance, then null-space steps −(I − J⁺J
 Force feasibility (optional, ``grasp``): the quasi-static plate forces along the predicted
 trajectory are checked against the friction cone (:mod:`rollrl.planning.feasibility`) and
 reported in ``plan.diagnostics`` (``friction_margin`` = min over the plan of μ − tangential/normal,
-``friction_ratio_max``, ``friction_feasible``, ...); with ``grasp.enforce`` a converged path whose
-margin is negative is rejected and the path restarted from a new guess, and a plan that stays
-infeasible is returned with ``success = False``.
+``friction_ratio_max``, ``friction_feasible``, ...).  With ``grasp.enforce`` a converged path whose
+margin is negative is first *repaired*: Gauss–Newton steps on the excess ratios
+e = max(0, ρ − ``friction_target``·μ) at the trajectory's samples, taken in the null space of the
+goal's Jacobian (δ = J⁺(−r) + N w, w = −(BᵀB + τ²I)⁻¹Bᵀ(e + A J⁺(−r)), B = A N, A = ∂ρ/∂λ by
+the same forward differences as J, all in the energy metric), so the goal stays reached while the
+path moves inside the cone; a step is kept only where ½|e|² drops (τ grows otherwise).  A plan the repair does not bring inside is restarted from a new guess, and a plan
+that stays infeasible is returned with ``success = False``.  The repair is written here because
+no optimization library offers a null-space Gauss–Newton on a rollout whose Jacobian is shared
+with the goal's; scipy's SLSQP would take each constraint gradient by its own differences.
 """
 
 from __future__ import annotations
@@ -71,6 +77,17 @@ class ContinuationConfig:
     """Apply the randomized remedy at rank-deficient Jacobians."""
     restarts: int = 3
     """Restart the path from a new random guess this many times when it fails."""
+    friction_iters: int = 12
+    """With ``grasp.enforce``: Gauss–Newton steps that push a converged plan leaving the
+    friction cone back inside it, keeping r = 0 (module doc), before a restart.  0: no repair,
+    restart at once, and when every attempt fails return the last one's plan (the planner
+    before the repair)."""
+    friction_target: float = 0.95
+    """The repair aims at ratios ≤ friction_target·μ (a margin for the ratio between the
+    trajectory's samples) and speeds ≤ friction_target·max_speed; it accepts ≤ μ, ≤ max_speed."""
+    max_speed: float | None = None
+    """The plates' speed bound (m/s per input) that the friction repair keeps the grid controls
+    within (the envs clip their actions there; None: no bound)."""
 
     def __post_init__(self):
         for name in ("tol", "ds_initial", "ds_min", "rank_tol", "damping_cond", "control_scale"):
@@ -80,6 +97,16 @@ class ContinuationConfig:
                 )
         if int(self.restarts) < 0:
             raise InvalidInputError(f"ContinuationConfig.restarts must be ≥ 0, got {self.restarts}")
+        if int(self.friction_iters) < 0:
+            raise InvalidInputError(
+                f"ContinuationConfig.friction_iters must be ≥ 0, got {self.friction_iters}")
+        if self.max_speed is not None and not self.max_speed > 0:
+            raise InvalidInputError(
+                f"ContinuationConfig.max_speed must be None or > 0, got {self.max_speed}")
+        if not 0 < self.friction_target <= 1:
+            raise InvalidInputError(
+                f"ContinuationConfig.friction_target must be in (0, 1], got "
+                f"{self.friction_target}")
         for name in ("corrector_iters", "newton_iters", "max_jacobians", "attempt_jacobians"):
             if int(getattr(self, name)) < 1:
                 raise InvalidInputError(
@@ -181,6 +208,7 @@ class ContinuationPlanner:
             "cond_max": 1.0,
             "perturbations": 0,
             "path_steps": 0,
+            "friction_steps": 0,
         }
 
         last = {"lam": None}  # the last Jacobian's λ and its (r, J, ratio)
@@ -259,6 +287,7 @@ class ContinuationPlanner:
         reason = "converged"
         stats["restarts"] = 0
         attempt_start = [0]
+        least = [np.inf, None, ""]  # the converged plan least outside the cone, and its reason
         while True:
             attempt_start[0] = stats["jacobian_evals"]
             try:
@@ -266,16 +295,26 @@ class ContinuationPlanner:
                 if self.grasp is not None and self.grasp.enforce:
                     fr = friction_report(emap.system, emap.trajectory(x0, lam[None])[:, 0],
                                          self.grasp)
-                    if not fr.feasible:
+                    if not fr.feasible and cfg.friction_iters == 0:  # restart at once
                         raise _Failure(_friction_reason(fr, emap.dt))
+                    if not fr.feasible:
+                        lam = self._repair(x0, goal, lam, fr, stats, attempt_start[0])
                 reason = "converged"
                 break
             except _Budget as exc:
                 reason = str(exc)
+                if least[1] is not None:
+                    lam = least[1]
                 break
             except _Failure as exc:
                 reason = str(exc)
+                if exc.lam is not None and exc.ratio < least[0]:
+                    least[:] = [exc.ratio, exc.lam, str(exc)]
                 if stats["restarts"] >= cfg.restarts:
+                    if least[1] is not None:  # every attempt left the cone: the least outside
+                        lam = least[1]
+                        reason = (f"{least[2]} (the least outside of {stats['restarts'] + 1} "
+                                  f"attempts)")
                     break
                 # Restart the path from a fresh random guess (another seeded draw).
                 stats["restarts"] += 1
@@ -346,8 +385,118 @@ class ContinuationPlanner:
         )
 
 
+    def _repair(self, x0, goal, lam, fr, stats, attempt_start: int) -> np.ndarray:
+        """Move a converged λ inside the friction cone, keeping r = 0 (module doc).
+
+        With ``max_speed`` the grid controls' excess speeds |u| > target·max_speed are rows of
+        the same least squares (u is linear in λ), so a repaired plan is one the plates can
+        run.  Each step costs one batched trajectory of P + 1 rows (counted as a Jacobian),
+        and each trial its Newton corrections and one trajectory row.  Returns a λ inside the
+        cone (and the speed bound) with |r| < tol/10; raises _Failure with the least-outside
+        λ seen when ``friction_iters`` steps do not get there.
+        """
+        cfg, emap, system, grasp = self.config, self.emap, self.emap.system, self.grasp
+        target, vmax = cfg.friction_target, cfg.max_speed
+        P = lam.shape[0]
+        D = np.kron(np.eye(emap.basis.n_inputs), emap._phi)  # grid controls u = D λ (input-major)
+
+        def ratios(states):  # [n + 1, B, S] -> [B, 2 (n + 1)] (top and bottom per sample)
+            _, B, S = states.shape
+            rep = friction_report(system, states.transpose(1, 0, 2).reshape(-1, S), grasp)
+            rho = np.stack([rep.ratio_top, rep.ratio_bot], axis=-1).reshape(B, -1)
+            normal = np.stack([rep.normal_top, rep.normal_bot], axis=-1).reshape(B, -1)
+            return np.where(normal > 0, rho, np.inf)
+
+        def outside(rho, lam_):  # the merit ½|e|²: excess ratios over target·μ, in units of
+            out = np.maximum(rho / grasp.mu - target, 0.0)  # μ, and excess speeds over
+            if vmax is not None:  # target·max_speed, in units of max_speed
+                out = np.concatenate([out, np.maximum(np.abs(D @ lam_) / vmax - target, 0.0)])
+            return 0.5 * float(out @ out)
+
+        def inside(rho, lam_):
+            return rho.max() <= grasp.mu and (vmax is None or np.abs(D @ lam_).max() <= vmax)
+
+        best, worst = np.inf, fr.mu - fr.min_margin
+        for _ in range(cfg.friction_iters):
+            if stats["jacobian_evals"] >= cfg.max_jacobians:
+                raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
+            if stats["jacobian_evals"] - attempt_start >= cfg.attempt_jacobians:
+                break
+            stats["jacobian_evals"] += 1
+            stats["friction_steps"] += 1
+            h = emap.fd_step * max(1.0, float(np.abs(lam).max()))
+            states = emap.trajectory(x0, np.vstack([lam, lam + h * np.eye(P)]))
+            rho = ratios(states)
+            if not np.all(np.isfinite(rho)):
+                break  # a normal force lost within the differences: no linear model here
+            if inside(rho[0], lam):
+                return lam  # _correct keeps |r| < tol/10
+            res = goal.residual(system, states[-1])
+            r, J = res[0], (res[1:] - res[0]).T / h
+            active = rho[0] / grasp.mu > target  # rows of the least squares, in units of μ
+            A = (rho[1:, active] - rho[0, active]).T / (h * grasp.mu)
+            e = rho[0, active] / grasp.mu - target
+            if vmax is not None:
+                u = D @ lam
+                fast = np.abs(u) / vmax > target
+                A = np.vstack([A, np.sign(u[fast])[:, None] * D[fast] / vmax])
+                e = np.concatenate([e, np.abs(u[fast]) / vmax - target])
+            Jt, At = J @ self._Linv_T, A @ self._Linv_T
+            U, s, Vt = np.linalg.svd(Jt)
+            k = int(np.sum(s > s[0] * cfg.rank_tol)) if s.size and s[0] > 0 else 0
+            dz_r = Vt[:k].T @ ((U.T @ -r)[:k] / s[:k])
+            N = Vt[k:].T  # the goal's null space, orthonormal in z
+            Bm = At @ N
+            rhs = e + At @ dz_r
+            tau = max(1e-3 * (np.linalg.norm(Bm, 2) if Bm.size else 1.0), 1e-12)
+            now, accepted = outside(rho[0], lam), False
+            best = min(best, now)
+            for _trial in range(6):
+                w = -np.linalg.solve(Bm.T @ Bm + tau * tau * np.eye(N.shape[1]), Bm.T @ rhs)
+                delta = self._Linv_T @ (dz_r + N @ w)
+                size = np.sqrt(delta @ self._gram @ delta)
+                radius = 2.0 * np.sqrt(lam @ self._gram @ lam) + self._unit_energy
+                if size > radius:
+                    delta = delta * (radius / size)
+                trial = self._correct(x0, goal, lam + delta, stats)
+                if trial is not None:
+                    rho_t = ratios(emap.trajectory(x0, trial[None]))[0]
+                    if outside(rho_t, trial) < now:
+                        lam, best, worst, accepted = trial, outside(rho_t, trial), rho_t.max(), True
+                        break
+                tau *= 4.0
+            if not accepted:
+                break
+        speed = "" if vmax is None else (f", |u| ≤ {float(np.abs(D @ lam).max()):.3g} m/s "
+                                         f"(bound {vmax:g})")
+        raise _Failure(
+            f"friction cone violated: tangential/normal = {worst:.3g} > μ = {grasp.mu:g}{speed} "
+            f"after {stats['friction_steps']} repair steps", lam=lam, ratio=best)
+
+    def _correct(self, x0, goal, lam, stats, iters: int = 3) -> np.ndarray | None:
+        """Newton steps back to |r| < tol/10 from λ (None if ``iters`` do not get there)."""
+        for _ in range(iters + 1):
+            if stats["jacobian_evals"] >= self.config.max_jacobians:
+                return None
+            stats["jacobian_evals"] += 1
+            r, J = self.emap.residual_and_jacobian(x0, lam, goal)
+            if np.linalg.norm(r) < 0.1 * self.config.tol:
+                return lam
+            lam = lam + self._step(J, -r, lam, stats)
+        return None
+
+
 class _Failure(RollrlError):
-    """Internal: a diagnosed planner failure (becomes Plan.reason)."""
+    """Internal: a diagnosed planner failure (becomes Plan.reason).
+
+    A friction failure carries its converged λ and how far outside the cone (and the speed
+    bound) it is (``lam``, ``ratio``: the repair's merit): when every attempt fails, the plan
+    returned is the one least outside.
+    """
+
+    def __init__(self, message: str, lam: np.ndarray | None = None, ratio: float = np.inf):
+        super().__init__(message)
+        self.lam, self.ratio = lam, ratio
 
 
 def _friction_reason(fr, dt: float) -> str:
