@@ -419,6 +419,49 @@ def test_planner_policy_reaches_the_goal():
     assert successes == 2
 
 
+def test_the_replanner_plans_on_the_reconstruction_as_it_is_refitted():
+    """``mode="replan"`` in a sensing env: each re-plan plans on the body the env offers then.
+
+    At the start the env offers a sphere (no fit yet); once the streaming fit exists its
+    re-plans use that ReconstructedSurface (its coefficients equal the env's at that re-plan),
+    not the sphere of the episode's start.  In a privileged env the body never changes, so the
+    planner is never rebuilt.
+    """
+    import warnings
+
+    from rollrl.reconstruction.harmonic_fit import ReconstructedSurface, ReconstructionWarning
+
+    env = gym.make("rollrl/PlateRoll-v0", object_set="ellipsoids", goal_max_angle=1.5,
+                   max_steps=60)
+    policy = planner_policy(env, mode="replan", horizon_steps=20, replan_every=5)
+    obs, _ = env.reset(seed=3)
+    seen = []
+    for k in range(40):
+        action, _ = policy.predict(obs)
+        body = policy.policy.planner.emap.system.surface
+        if k % 5 == 0:  # just re-planned: on what the env offered at this step
+            with warnings.catch_warnings():  # the fit's own warnings (the re-plans hide them)
+                warnings.simplefilter("ignore", ReconstructionWarning)
+                offered = env.unwrapped.planner_model().surface
+            seen.append(type(body).__name__)
+            if isinstance(offered, ReconstructedSurface):
+                assert isinstance(body, ReconstructedSurface)
+                np.testing.assert_array_equal(body.coefficients, offered.coefficients)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
+    assert seen[0] == "Sphere" and "ReconstructedSurface" in seen, seen
+    oracle_env = gym.make("rollrl/PlateRoll-v0", object_set="ellipsoids", goal_max_angle=1.5,
+                          privileged=True)
+    oracle = planner_policy(oracle_env, mode="replan", horizon_steps=20, replan_every=5)
+    obs, _ = oracle_env.reset(seed=3)
+    oracle.predict(obs)
+    first = oracle.policy.planner
+    for _ in range(12):
+        obs, *_ = oracle_env.step(oracle.predict(obs)[0])
+    assert oracle.policy.planner is first and len(oracle.policy.plans) >= 2
+
+
 def test_planner_option_expert_and_residual():
     env = gym.make("rollrl/PlateBall-v0", planner="continuation", goal_max_angle=1.5)
     obs, info = env.reset(seed=4)

@@ -22,6 +22,7 @@ reaches the observation then; the reward, success and ``info`` use the truth.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -403,7 +404,8 @@ class RollingCore:
             states = self._planner_state(rows)
             self.planner.reset(rows, states,
                                [self.planner_goal(int(r), truth=truth) for r in rows],
-                               [self.planner_model(int(r), truth=truth) for r in rows])
+                               [self.planner_model(int(r), truth=truth) for r in rows],
+                               functools.partial(self.planner_model, truth=truth))
             self.planner.act(rows, states)
 
     def _spin_episodes(self, key, ep, obj, free, R0, R_goal):

@@ -9,7 +9,8 @@ Two ways to run the planner through the same loop as an agent:
 1. :func:`planner_policy` (single envs): an object with SB3's ``predict(observation, state,
    episode_start, deterministic)`` that plans from ``env.unwrapped.estimated_state()`` towards
    ``env.unwrapped.planner_goal()`` at every episode start, with the model
-   ``env.unwrapped.planner_model()``, and re-plans from the estimated state as it goes
+   ``env.unwrapped.planner_model()``, and in "replan" mode re-plans from the estimated state
+   as it goes, on the model the env offers then (the reconstruction as it is refitted)
    (:class:`~rollrl.planning.policy.PlannerPolicy`).  Evaluate it like any agent.
 2. ``planner="continuation"`` (or ``"shooting"``, or a dict of :class:`PlannerConfig` fields;
    an env argument, single and vector envs): the env runs one planner
@@ -27,6 +28,8 @@ clipped by the env (a longer horizon lowers them).
 
 from __future__ import annotations
 
+import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +46,7 @@ from rollrl.planning import (
     PlannerPolicy,
     ShootingPlanner,
 )
+from rollrl.reconstruction.harmonic_fit import ReconstructionWarning
 
 __all__ = ["METHODS", "EnvPlannerPolicy", "InEnvPlanner", "PlannerConfig", "planner_policy"]
 
@@ -157,26 +161,70 @@ _MESH_SUBDIVISIONS = 4
 volume 0.3–1 % below the body's on ellipsoids of aspect 1.3–4)."""
 
 
-def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
-                  tol: float, grasp_force: float) -> PlannerPolicy:
+def _build_planner(model, config: PlannerConfig, dt: float, max_speed: float,
+                   tol: float, grasp_force: float):
     basis = FourierBasis(model.n_inputs, config.harmonics, horizon=config.horizon_steps * dt)
     emap = EndpointMap(model, basis, n_steps=config.horizon_steps)
     if config.method == "shooting":
-        planner = ShootingPlanner(emap, tol=tol, control_scale=0.5 * max_speed, seed=config.seed)
-    else:
-        planner = ContinuationPlanner(
-            emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed, max_speed=max_speed,
-                                     friction_iters=ContinuationConfig.friction_iters
-                                     if config.friction_repair else 0),
-            seed=config.seed,
-            grasp=_grasp(model, config, grasp_force),
-        )
+        return ShootingPlanner(emap, tol=tol, control_scale=0.5 * max_speed, seed=config.seed)
+    return ContinuationPlanner(
+        emap, ContinuationConfig(tol=tol, control_scale=0.5 * max_speed, max_speed=max_speed,
+                                 friction_iters=ContinuationConfig.friction_iters
+                                 if config.friction_repair else 0),
+        seed=config.seed,
+        grasp=_grasp(model, config, grasp_force),
+    )
+
+
+def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
+                  tol: float, grasp_force: float, model_now=None) -> PlannerPolicy:
+    """The planner on ``model`` as a policy.
+
+    In "replan" mode with ``model_now`` (a callable giving the model to plan on now) each
+    re-plan plans on that model where its body changed (a reconstruction refitted during the
+    episode).
+    """
+    planner = _build_planner(model, config, dt, max_speed, tol, grasp_force)
+    refresh = None
+    if config.mode == "replan" and model_now is not None:
+        def refresh():
+            # The streaming fit's own warnings (a fit that swings out between samples) would
+            # repeat at every re-plan; what the planner makes of the fit is its plan.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ReconstructionWarning)
+                now = model_now()
+            if _same_body(now, policy.planner.emap.system):
+                return None
+            return _build_planner(now, config, dt, max_speed, tol, grasp_force)
     # Re-plans shrink the horizon towards the first plan's end; a shortest horizon of
     # replan_every steps lets the last plan run to its end (a longer one would restart the
     # horizon every time and never let a plan finish).
-    return PlannerPolicy(planner, mode=config.mode, replan_every=config.replan_every,
-                         max_speed=max_speed,
-                         min_steps=min(config.replan_every, config.horizon_steps))
+    policy = PlannerPolicy(planner, mode=config.mode, replan_every=config.replan_every,
+                           max_speed=max_speed,
+                           min_steps=min(config.replan_every, config.horizon_steps),
+                           refresh=refresh)
+    return policy
+
+
+def _same_body(a, b) -> bool:
+    """Whether two kinematic models hold the same body.
+
+    The same object, or surfaces of one type with the same radius, semi-axes or harmonic
+    coefficients: a re-plan on it needs no new planner.
+    """
+    if a is b:
+        return True
+    sa, sb = getattr(a, "surface", None), getattr(b, "surface", None)
+    if sa is None or sb is None or type(sa) is not type(sb):
+        return False
+    if sa is sb:
+        return True
+    for name in ("coefficients", "semi_axes", "radius"):  # data, not methods (a star's radius)
+        va, vb = (None if callable(v) else v for v in (getattr(sa, name, None),
+                                                        getattr(sb, name, None)))
+        if va is not None or vb is not None:
+            return va is not None and vb is not None and np.array_equal(va, vb)
+    return False
 
 
 class InEnvPlanner:
@@ -201,11 +249,17 @@ class InEnvPlanner:
         self.policies: list[PlannerPolicy | None] = [None] * num_envs
         self.action = np.zeros((num_envs, 2))
 
-    def reset(self, rows, states: np.ndarray, goals: list, models: list) -> None:
-        """Plan for the sub-envs ``rows`` from states [k, 17] to their goals with their models."""
+    def reset(self, rows, states: np.ndarray, goals: list, models: list,
+              model_now=None) -> None:
+        """Plan for the sub-envs ``rows`` from states [k, 17] to their goals with their models.
+
+        ``model_now(row)``, where given, is the model to re-plan on now (the reconstruction as
+        it improves; "replan" mode).
+        """
         for i, r in enumerate(np.asarray(rows).tolist()):
             policy = _build_policy(models[i], self.config, self.dt, self.max_speed, self.tol,
-                                   self.grasp_force)
+                                   self.grasp_force,
+                                   None if model_now is None else functools.partial(model_now, r))
             policy.reset(states[i], goals[i])
             self.policies[r] = policy
         self.action[rows] = 0.0
@@ -247,7 +301,7 @@ class EnvPlannerPolicy:
         self.policy = _build_policy(
             core.planner_model(), self.config, core.task.dt, core.task.max_speed,
             self.config.tol if self.config.tol is not None else 0.1 * core.task.success_threshold,
-            core.core.physics.grasp_force,
+            core.core.physics.grasp_force, core.planner_model,
         )
         self.policy.reset(core.estimated_state(), core.planner_goal())
         self._episode = core.episode_id

@@ -35,6 +35,9 @@ class PlannerPolicy:
         max_speed: action scale (m/s); None returns raw controls.
         state_from_observation: maps an observation to the system state; identity by default.
         min_steps: shortest horizon (control steps) a re-plan may use.
+        refresh: called before each re-plan; returns the planner to plan with from then on
+            (e.g. one on a reconstruction that improved during the episode), or None to keep
+            the current one.
     """
 
     def __init__(
@@ -45,12 +48,14 @@ class PlannerPolicy:
         max_speed: float | None = None,
         state_from_observation: Callable[[np.ndarray], np.ndarray] | None = None,
         min_steps: int = 10,
+        refresh: Callable[[], object | None] | None = None,
     ):
         if mode not in ("open_loop", "replan"):
             raise InvalidInputError(f"mode must be 'open_loop' or 'replan', got {mode!r}")
         if int(replan_every) < 1:
             raise InvalidInputError(f"replan_every must be ≥ 1, got {replan_every}")
         self.planner = planner
+        self.refresh = refresh
         self.min_steps = int(min_steps)
         self._planners: dict[int, object] = {}
         self.mode = mode
@@ -108,6 +113,9 @@ class PlannerPolicy:
                 if residual < self.planner_tol:
                     self._holding = True  # at the goal: stop moving
                 elif not self._holding:
+                    fresh = self.refresh() if self.refresh is not None else None
+                    if fresh is not None:
+                        self.planner, self._planners = fresh, {}
                     self._replan(x)
         if self._k < self.plan.controls.shape[0] and not self._holding:
             u = self.plan.controls[self._k]
