@@ -264,11 +264,18 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("the true-shape continuation planner in MuJoCo (`--compare continuation`; "
                   "200 episodes)", ev.contender("plateroll-seed0", e + "-continuation",
                                                 "continuation")),
-        _full_row("the same keeping its plans inside the friction cone (`--compare "
-                  "continuation-friction`: μ = 0.9 with the weight; 200 episodes)",
+        _full_row("the same keeping its plans inside the friction cone, restarts only (`--compare "
+                  "continuation-friction` before the repair, at 61d4b62: μ = 0.9 with the "
+                  "weight; 200 episodes)",
                   ev.contender("plateroll-seed0", e + "-friction", "continuation-friction")),
         _full_row("the same with the carriage guard (`--env max_lift_change=0.03`; 200 episodes)",
                   ev.contender("plateroll-seed0", e + "-friction-lift", "continuation-friction")),
+        _full_row("the in-cone planner with its repair (`--compare continuation-friction`; 200 "
+                  "episodes)",
+                  ev.contender("plateroll-seed0", e + "-friction-repair", "continuation-friction")),
+        _full_row("the same with the carriage guard (`--env max_lift_change=0.03`; 200 episodes)",
+                  ev.contender("plateroll-seed0", e + "-friction-repair-lift",
+                               "continuation-friction")),
         *(_full_row(f"the headline + a friction cost (`plateroll_cone_cost.yaml`, seed {k}; "
                     "200 episodes)",
                     ev.contender(f"ablations/plateroll-cone-cost-seed{k}", e + "-200",

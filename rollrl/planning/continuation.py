@@ -23,8 +23,9 @@ margin is negative is first *repaired*: Gauss–Newton steps on the excess ratio
 e = max(0, ρ − ``friction_target``·μ) at the trajectory's samples, taken in the null space of the
 goal's Jacobian (δ = J⁺(−r) + N w, w = −(BᵀB + τ²I)⁻¹Bᵀ(e + A J⁺(−r)), B = A N, A = ∂ρ/∂λ by
 the same forward differences as J, all in the energy metric), so the goal stays reached while the
-path moves inside the cone; a step is kept only where ½|e|² drops (τ grows otherwise).  A plan the repair does not bring inside is restarted from a new guess, and a plan
-that stays infeasible is returned with ``success = False``.  The repair is written here because
+path moves inside the cone; a step is kept only where ½|e|² drops (τ grows otherwise).  A plan
+the repair does not bring inside is restarted from a new guess, and a plan that stays infeasible
+is returned with ``success = False``.  The repair is written here because
 no optimization library offers a null-space Gauss–Newton on a rollout whose Jacobian is shared
 with the goal's; scipy's SLSQP would take each constraint gradient by its own differences.
 """
