@@ -37,7 +37,8 @@ the true body's friction path to the goal's up direction (where the cone's ridge
 to the goal's up direction before handing back; ``--sensed`` runs it on what the gripper knows
 (its own streaming fit of degree ``--sensed-degree``, the estimated pose and goal).
 ``--path-then-plan`` runs, instead of the agent, the privileged :class:`PathThenPlan` (a plan
-inside the cone, else the friction path first and a plan from there).
+inside the cone, else the friction path first and a plan from there); ``--hand-over K`` the
+agent for K steps, then the true-shape planner inside the cone (:class:`HandOver`).
 ``--trace I`` runs task I in MuJoCo and prints, for the last ``--trace-ms`` milliseconds before
 the episode ended, every physics step: both contacts' normal force and penetration, the upper
 contact's slip speed against the plate's speed, the friction ratio and the plate's vertical
@@ -327,6 +328,46 @@ class PathThenPlan:
         return self.planner.predict(obs)
 
 
+class HandOver:
+    """``--hand-over K``: the agent acts for its first K steps, then the true-shape planner
+    inside the cone (``continuation-friction``'s settings, with its repair) plans from the true
+    state to the goal and runs open loop.  How soon must the gripper know the shape, and do the
+    agent's own first steps already lose the tasks the planner wins from the start (K = 0:
+    the planner alone)?
+    """
+
+    def __init__(self, env, agent, k: int, horizon_steps: int = 40):
+        from rollrl.envs.planner import PlannerConfig
+        from rollrl.evaluation.contenders import FRICTION_MU
+
+        self.env, self.agent, self.k = env, agent, int(k)
+        self.config = PlannerConfig(mode="open_loop", horizon_steps=horizon_steps,
+                                    friction=FRICTION_MU)
+        self.policy = None
+        self.t = 0
+        self.planned_inside = 0  # episodes whose hand-over plan was inside the cone
+
+    def reset(self) -> None:
+        self.t, self.policy = 0, None
+
+    def predict(self, obs, deterministic: bool = True):
+        from rollrl.envs.planner import _build_policy
+
+        self.t += 1
+        if self.t <= self.k:
+            return self.agent.predict(obs, deterministic=True)
+        u = self.env.unwrapped
+        core = u.core
+        if self.policy is None:
+            self.policy = _build_policy(core.planner_model(0, truth=True), self.config,
+                                        u.task.dt, u.task.max_speed,
+                                        0.1 * u.task.success_threshold, core.physics.grasp_force)
+            self.policy.reset(core.physics.state()[0], core.planner_goal(0, truth=True))
+            self.planned_inside += bool(self.policy.plan.success)
+        a, _ = self.policy.predict(core.physics.state()[0])
+        return np.clip(np.asarray(a[:2], dtype=np.float32), -1.0, 1.0), None
+
+
 def mujoco_episode(env, suite, agent, i: int, guard: OracleGuard | None = None) -> dict:
     """Episode i of the MuJoCo suite, closed loop, with the per-step figures of the module doc."""
     core = env.unwrapped.core
@@ -547,6 +588,9 @@ def main() -> None:
                     help="instead of the agent, the privileged PathThenPlan policy: the true "
                          "body's friction path to the goal's up direction, then "
                          "continuation-friction (diagnosis; MuJoCo runs only)")
+    ap.add_argument("--hand-over", type=int, default=None, metavar="K",
+                    help="the agent for its first K steps, then the true-shape planner inside "
+                         "the cone (HandOver; diagnosis; MuJoCo runs only)")
     ap.add_argument("--trace", type=int, default=None, metavar="I",
                     help="print the physics steps before task I's end (first run only)")
     ap.add_argument("--trace-ms", type=float, default=30.0, help="milliseconds --trace prints")
@@ -588,6 +632,10 @@ def main() -> None:
                                   "continuation-friction" if args.path_then_plan else "agent")
         if args.path_then_plan:
             agent = PathThenPlan(env_m, mj_config)
+        if args.hand_over is not None:
+            if args.hand_over < 0:
+                ap.error(f"--hand-over must be ≥ 0 steps, got {args.hand_over}")
+            agent = HandOver(env_m, agent, args.hand_over)
         mj = []
         guard = None
         if args.oracle_guard is not None:
@@ -605,6 +653,10 @@ def main() -> None:
             mj.append(e)
         if mj:
             _mujoco_figures(run, mj, mu, t0)
+            if isinstance(agent, HandOver):
+                print(f"  HandOver after {agent.k} agent steps: the plan inside the cone in "
+                      f"{agent.planned_inside} of {len(mj)} episodes (the rest ended before the "
+                      f"hand-over or ran the plan least outside)")
             if isinstance(agent, PathThenPlan):
                 print(f"  PathThenPlan: direct plan inside the cone in {agent.direct} of "
                       f"{len(mj)} episodes; {agent.path_steps} steps along friction paths")
