@@ -20,14 +20,16 @@ trajectory are checked against the friction cone (:mod:`rollrl.planning.feasibil
 reported in ``plan.diagnostics`` (``friction_margin`` = min over the plan of μ − tangential/normal,
 ``friction_ratio_max``, ``friction_feasible``, ...).  With ``grasp.enforce`` a converged path whose
 margin is negative is first *repaired*: Gauss–Newton steps on the excess ratios
-e = max(0, ρ − ``friction_target``·μ) at the trajectory's samples, taken in the null space of the
-goal's Jacobian (δ = J⁺(−r) + N w, w = −(BᵀB + τ²I)⁻¹Bᵀ(e + A J⁺(−r)), B = A N, A = ∂ρ/∂λ by
+e = max(0, ρ/μ − ``friction_target``) at the trajectory's samples (and, with ``max_speed``, the
+excess grid speeds |u|/max_speed − ``friction_target``, linear in λ), taken in the null space of
+the goal's Jacobian (δ = J⁺(−r) + N w, w = −(BᵀB + τ²I)⁻¹Bᵀ(e + A J⁺(−r)), B = A N, A = ∂ρ/∂λ by
 the same forward differences as J, all in the energy metric), so the goal stays reached while the
 path moves inside the cone; a step is kept only where ½|e|² drops (τ grows otherwise).  A plan
-the repair does not bring inside is restarted from a new guess, and a plan that stays infeasible
-is returned with ``success = False``.  The repair is written here because
-no optimization library offers a null-space Gauss–Newton on a rollout whose Jacobian is shared
-with the goal's; scipy's SLSQP would take each constraint gradient by its own differences.
+the repair does not bring inside is restarted from a new guess; when no attempt gets inside, the
+converged plan least outside (smallest ½|e|²) is returned with ``success = False``.  The repair
+is written here because no optimization library offers a null-space Gauss–Newton on a rollout
+whose Jacobian is shared with the goal's; scipy's SLSQP would take each constraint gradient by
+its own differences.
 """
 
 from __future__ import annotations
