@@ -261,6 +261,9 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         *(_full_row(f"the headline resumed to 4 M steps (seed {k}; 200 episodes)",
                     ev.contender(run, e + "-200", deterministic=True))
           for k, run in enumerate(_HEADLINE_4M_SEEDS)),
+        _full_row("the re-planning planner on the reconstruction, what the agent sees "
+                  "(`--compare continuation-replan`; 200 episodes)",
+                  ev.contender("plateroll-seed0", e + "-replan", "continuation-replan")),
         _full_row("the true-shape continuation planner in MuJoCo (`--compare continuation`; "
                   "200 episodes)", ev.contender("plateroll-seed0", e + "-continuation",
                                                 "continuation")),
