@@ -451,6 +451,20 @@ def test_the_replanner_plans_on_the_reconstruction_as_it_is_refitted():
         if term or trunc:
             break
     assert seen[0] == "Sphere" and "ReconstructedSurface" in seen, seen
+    # The env's own planner (``planner=``, the expert of imitation and residual agents) too.
+    expert_env = gym.make("rollrl/PlateRoll-v0", object_set="ellipsoids", goal_max_angle=1.5,
+                          max_steps=60,
+                          planner={"mode": "replan", "horizon_steps": 20, "replan_every": 5})
+    obs, _ = expert_env.reset(seed=3)
+    fields = expert_env.unwrapped.observation_fields
+    kinds = set()
+    for _ in range(40):
+        obs, _, term, trunc, _ = expert_env.step(obs[fields["planner_action"]])
+        kinds.add(type(expert_env.unwrapped.core.planner.policies[0].planner.emap.system
+                       .surface).__name__)
+        if term or trunc:
+            break
+    assert "ReconstructedSurface" in kinds, kinds
     oracle_env = gym.make("rollrl/PlateRoll-v0", object_set="ellipsoids", goal_max_angle=1.5,
                           privileged=True)
     oracle = planner_policy(oracle_env, mode="replan", horizon_steps=20, replan_every=5)
