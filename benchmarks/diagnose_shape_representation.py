@@ -8,7 +8,8 @@ do — the least-squares projection of the *true* ρ on ≈ 10,000 near-uniform 
 icosphere) — as its largest radial error relative to the mean radius, and whether that
 projection is convex (``StarSurface.is_convex``, the planners' check); and, for comparison, the
 same projection of the body's support function h(n) = max ⟨x, n⟩, which the plates measure
-directly (the plate gap along n is h(n) + h(−n); its convexity is not checked here).
+directly (the plate gap along n is h(n) + h(−n)), with its own convexity test
+(:func:`~rollrl.geometry.support_harmonics.support_is_convex`).
 
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py --set hard
@@ -24,6 +25,7 @@ from rollrl.envs.objects import aspect_ratio, object_set
 from rollrl.geometry.analytic import ellipsoid_radius
 from rollrl.geometry.mesh import icosphere
 from rollrl.geometry.star import StarSurface
+from rollrl.geometry.support_harmonics import support_is_convex
 from rollrl.reconstruction.harmonic_fit import design_matrix
 
 
@@ -54,8 +56,8 @@ def main() -> None:
     X = {n: design_matrix(n, d) for n in args.degrees}
     bodies = object_set(args.set, args.split, args.per_family)
     print(f"{args.set}/{args.split}: {len(bodies)} bodies, {len(d)} directions; per degree N: "
-          "the largest radial error of the best degree-N fit of ρ / of h, relative to the mean, "
-          "and whether the ρ fit is convex")
+          "the largest error of the best degree-N fit of ρ / of h, relative to the mean, each "
+          "with c (a convex body) or N (not)")
     print(f"{'body':28s} {'aspect':>6s}  " + "  ".join(
         f"{'N=' + str(n):>22s}" for n in args.degrees))
     for i in range(len(bodies)):
@@ -68,7 +70,8 @@ def main() -> None:
             e_rho = np.abs(X[n] @ f - rho).max() / rho.mean()
             e_h = np.abs(X[n] @ g - h).max() / h.mean()
             convex = StarSurface(f, n).is_convex
-            cells.append(f"{e_rho:6.1%} / {e_h:5.1%} {'conv' if convex else 'NON '}")
+            cells.append(f"{e_rho:6.1%} {'c' if convex else 'N'} / {e_h:5.1%} "
+                         f"{'c' if support_is_convex(g) else 'N'}")
         print(f"{obj.name:28s} {aspect_ratio(obj):6.2f}  " + "  ".join(
             f"{c:>22s}" for c in cells), flush=True)
 

@@ -771,3 +771,44 @@ def test_generic_support_solve_shrinks_its_batch_and_keeps_the_last_jets_point()
     del star.jet
     # The same c(α) up to the rounding of a 49-term sum evaluated in another batch (≈ 49 ε ρ).
     np.testing.assert_allclose(star.support_point(n, uv0), star.point(uv), rtol=0, atol=1e-15)
+
+
+def test_radii_of_curvature_of_harmonic_support_functions():
+    """R = ∇²h + h·g of a support function in harmonics, against closed forms.
+
+    A sphere of radius r translated by t has h = r + ⟨t, n⟩: R = r·I everywhere (a translation
+    adds a linear function, which ∇² + g annihilates).  An ellipsoid diag(a, b, c) has principal
+    radii of curvature a²/c, b²/c at its pole n = e_z and b²/a, c²/a at n = e_x; its h =
+    √(nᵀ diag(a², b², c²) n), projected at degree 18 on a Gauss grid, gives them to the
+    projection's error (seen ≤ 2.5e-4 relative, asserted 1e-3; a wrong sign of a Christoffel
+    term or a missing h·g term is off by 10 % or more).  A body with a dent (h = r − k d_z²,
+    k > r/2: h + h_vv < 0 on the equator) is not convex; one with a small k is.
+    """
+    from rollrl.geometry.harmonics import sphere_quadrature
+    from rollrl.geometry.support_harmonics import radii_of_curvature, support_is_convex
+    from rollrl.reconstruction.harmonic_fit import design_matrix
+
+    q = sphere_quadrature(40)
+    d = np.stack([np.cos(q.v) * np.cos(q.u), np.cos(q.v) * np.sin(q.u), np.sin(q.v)], axis=-1)
+
+    def project(h, degree):
+        X = design_matrix(degree, d)
+        return np.linalg.solve(X.T @ (q.weight[:, None] * X), X.T @ (q.weight * h))
+
+    r, t = 0.03, np.array([0.004, -0.002, 0.006])
+    g = project(r + d @ t, 1)
+    R = radii_of_curvature(g, q.u, q.v)
+    np.testing.assert_allclose(R, np.broadcast_to(r * np.eye(2), R.shape), atol=1e-12)
+    a, b, c = 0.04, 0.03, 0.02
+    g = project(np.sqrt((d * [a, b, c]) ** 2 @ np.ones(3)), 18)
+    pole = np.linalg.eigvalsh(radii_of_curvature(g, 0.3, np.pi / 2 - 1e-6))
+    np.testing.assert_allclose(np.sort(pole), sorted([a * a / c, b * b / c]), rtol=1e-3)
+    equator = np.linalg.eigvalsh(radii_of_curvature(g, 0.0, 0.0))
+    np.testing.assert_allclose(np.sort(equator), sorted([b * b / a, c * c / a]), rtol=1e-3)
+    assert support_is_convex(g)
+    assert not support_is_convex(project(r - 0.02 * d[:, 2] ** 2, 4))  # k = 0.02 > r/2
+    assert support_is_convex(project(r - 0.005 * d[:, 2] ** 2, 4))
+    with pytest.raises(InvalidInputError, match="poles"):
+        radii_of_curvature(g, 0.0, np.pi / 2)
+    with pytest.raises(InvalidInputError, match="full set"):
+        radii_of_curvature(np.ones(5), 0.0, 0.0)
