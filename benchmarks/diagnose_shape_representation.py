@@ -11,8 +11,17 @@ same projection of the body's support function h(n) = max ⟨x, n⟩, which the 
 directly (the plate gap along n is h(n) + h(−n)), with its own convexity test
 (:func:`~rollrl.geometry.support_harmonics.support_is_convex`).
 
+``--stream RUN`` asks the same of the contacts a gripper actually collects: RUN's agent rolls
+each of ``plateroll-test``'s bodies of aspect ≥ ``--min-aspect`` (its suite's tasks, analytic
+env), the true contacts after every step are put in the body frame with the true pose (noise-
+and drift-free: this isolates the representation from the sensing), and after k steps both
+representations are fitted at ``--fit-degree`` to what was touched (ridge λ·n·D as the env's
+fit, λ = ``--lam``): their largest error over the whole sphere and their convexity.
+
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py --set hard
+    PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py \
+        --stream checkpoints/plateroll-seed0
 """
 
 from __future__ import annotations
@@ -26,7 +35,7 @@ from rollrl.geometry.analytic import ellipsoid_radius
 from rollrl.geometry.mesh import icosphere
 from rollrl.geometry.star import StarSurface
 from rollrl.geometry.support_harmonics import support_is_convex
-from rollrl.reconstruction.harmonic_fit import design_matrix
+from rollrl.reconstruction.harmonic_fit import design_matrix, penalty_weights
 
 
 def radius_and_support(obj, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +48,82 @@ def radius_and_support(obj, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rho, np.sum(s.support_point(d) * d, axis=1)
 
 
+def _ridge(X: np.ndarray, y: np.ndarray, lam: float, degree: int) -> np.ndarray:
+    D = penalty_weights(degree)
+    return np.linalg.solve(X.T @ X + len(y) * lam * np.diag(D), X.T @ y)
+
+
+def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int],
+           episodes: int) -> None:
+    """The ``--stream`` table (module doc)."""
+    from pathlib import Path
+
+    import gymnasium as gym
+
+    import rollrl  # noqa: F401  (registers the envs)
+    from rollrl.evaluation.headtohead import contender_config
+    from rollrl.evaluation.suites import get_suite
+    from rollrl.training.checkpoint import load_agent
+    from rollrl.training.config import load_config
+
+    suite = get_suite("plateroll-test")
+    own = load_config(Path(run) / "config.yaml", check_env=False).env.config
+    env = gym.make(suite.env_id, config=contender_config(suite, "agent", own))
+    agent = load_agent(run)
+    core = env.unwrapped.core
+    objs = core.objects
+    d = icosphere(4).vertices
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    print(f"--stream {run}: per body of aspect ≥ {min_aspect}, after k steps of the agent's own "
+          f"rolling (true contacts and pose), fits of degree {degree} (λ = {lam:g}): the "
+          "largest error over the sphere of ρ / of h, relative to the mean, each c (convex) or "
+          "N; median over its episodes")
+    print(f"{'body':22s} {'episodes':>8s}  " + "  ".join(f"{'k=' + str(k):>20s}" for k in steps))
+    for j, obj in enumerate(objs):
+        if aspect_ratio(obj) < min_aspect:
+            continue
+        rho_true, h_true = radius_and_support(obj, d)
+        cells: dict[int, list[tuple[float, bool, float, bool]]] = {k: [] for k in steps}
+        i, done = j, 0
+        while done < episodes:
+            seed, options = suite.episode(i, len(objs))
+            i += len(objs)
+            obs, _ = env.reset(seed=seed, options=options)
+            pts, normals = [], []
+            for t in range(max(steps)):
+                R, o = core.physics.rotation()[0], core.physics.position()[0]
+                top, bot = core.physics.contacts()
+                n = R.T @ np.array([0.0, 0.0, 1.0])
+                pts += [R.T @ (top[0] - o), R.T @ (bot[0] - o)]
+                normals += [n, -n]
+                if t + 1 in cells:
+                    P, N = np.array(pts), np.array(normals)
+                    r = np.linalg.norm(P, axis=1)
+                    f = _ridge(design_matrix(degree, P / r[:, None]), r, lam, degree)
+                    g = _ridge(design_matrix(degree, N), np.sum(P * N, axis=1), lam, degree)
+                    X = design_matrix(degree, d)
+                    cells[t + 1].append((
+                        np.abs(X @ f - rho_true).max() / rho_true.mean(),
+                        StarSurface(f, degree).is_convex,
+                        np.abs(X @ g - h_true).max() / h_true.mean(), support_is_convex(g)))
+                action, _ = agent.predict(obs, deterministic=True)
+                obs, _, term, trunc, _ = env.step(action)
+                if term or trunc:
+                    break
+            done += 1
+        row = []
+        for k in steps:
+            c = cells[k]
+            if not c:
+                row.append(f"{'–':>20s}")
+                continue
+            e = np.array(c, dtype=float)
+            row.append(f"{np.median(e[:, 0]):6.1%} {int(e[:, 1].sum())}c / "
+                       f"{np.median(e[:, 2]):5.1%} {int(e[:, 3].sum())}c")
+        print(f"{obj.name:22s} {done:8d}  " + "  ".join(f"{x:>20s}" for x in row), flush=True)
+    print("(after each pair: how many of the episodes that lasted k steps gave a convex fit)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", default="mixed", help="object set (default mixed: plateroll-test's)")
@@ -48,7 +133,21 @@ def main() -> None:
     ap.add_argument("--degrees", type=int, nargs="+", default=[2, 4, 6, 8])
     ap.add_argument("--subdivisions", type=int, default=5,
                     help="icosphere subdivisions of the directions (5: 10,242)")
+    ap.add_argument("--stream", metavar="RUN", default=None,
+                    help="fit what RUN's agent touches on plateroll-test's long bodies instead")
+    ap.add_argument("--min-aspect", type=float, default=2.0)
+    ap.add_argument("--fit-degree", type=int, default=4)
+    ap.add_argument("--lam", type=float, default=1e-7, help="ridge λ (the env's default)")
+    ap.add_argument("--steps", type=int, nargs="+", default=[4, 8, 12, 20, 40])
+    ap.add_argument("--episodes", type=int, default=3, help="episodes per body (--stream)")
     args = ap.parse_args()
+    if args.stream is not None:
+        if args.fit_degree < 0 or args.lam < 0 or args.episodes < 1 or min(args.steps) < 1:
+            ap.error(f"--fit-degree, --lam ≥ 0, --episodes, --steps ≥ 1, got {args.fit_degree}, "
+                     f"{args.lam}, {args.episodes}, {args.steps}")
+        stream(args.stream, args.min_aspect, args.fit_degree, args.lam, sorted(args.steps),
+               args.episodes)
+        return
     if any(n < 0 for n in args.degrees):
         ap.error(f"--degrees must be ≥ 0, got {args.degrees}")
     d = icosphere(args.subdivisions).vertices
