@@ -56,19 +56,16 @@ def _ridge(X: np.ndarray, y: np.ndarray, lam: float, degree: int) -> np.ndarray:
 def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int],
            episodes: int) -> None:
     """The ``--stream`` table (module doc)."""
+    import os
+    import sys
     from pathlib import Path
 
-    import gymnasium as gym
-
-    import rollrl  # noqa: F401  (registers the envs)
-    from rollrl.evaluation.headtohead import contender_config
-    from rollrl.evaluation.suites import get_suite
     from rollrl.training.checkpoint import load_agent
-    from rollrl.training.config import load_config
 
-    suite = get_suite("plateroll-test")
-    own = load_config(Path(run) / "config.yaml", check_env=False).env.config
-    env = gym.make(suite.env_id, config=contender_config(suite, "agent", own))
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from diagnose_mujoco_gap import make_env  # the run's env on the suite's tasks
+
+    env, suite = make_env("plateroll-test", Path(run))
     agent = load_agent(run)
     core = env.unwrapped.core
     objs = core.objects

@@ -220,13 +220,7 @@ class ContinuationPlanner:
             # The refinement starts where the path ended, whose Jacobian the corrector has.
             if last["lam"] is not None and np.array_equal(lam_, last["lam"]):
                 return last["value"]
-            if stats["jacobian_evals"] >= cfg.max_jacobians:
-                raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
-            if stats["jacobian_evals"] - attempt_start[0] >= cfg.attempt_jacobians:
-                raise _Failure(
-                    f"path attempt exceeded {cfg.attempt_jacobians} Jacobian evaluations"
-                )
-            stats["jacobian_evals"] += 1
+            self._spend(stats, attempt_start[0])
             r_, J_ = emap.residual_and_jacobian(x0, lam_, goal)
             s_ = np.linalg.svd(J_ @ self._Linv_T, compute_uv=False)
             last.update(lam=np.array(lam_, copy=True),
@@ -421,11 +415,10 @@ class ContinuationPlanner:
 
         best, worst = np.inf, fr.mu - fr.min_margin
         for _ in range(cfg.friction_iters):
-            if stats["jacobian_evals"] >= cfg.max_jacobians:
-                raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
-            if stats["jacobian_evals"] - attempt_start >= cfg.attempt_jacobians:
+            try:
+                self._spend(stats, attempt_start)
+            except _Failure:  # the attempt's budget: fail with the least-outside λ below
                 break
-            stats["jacobian_evals"] += 1
             stats["friction_steps"] += 1
             h = emap.fd_step * max(1.0, float(np.abs(lam).max()))
             states = emap.trajectory(x0, np.vstack([lam, lam + h * np.eye(P)]))
@@ -475,6 +468,20 @@ class ContinuationPlanner:
         raise _Failure(
             f"friction cone violated: tangential/normal = {worst:.3g} > μ = {grasp.mu:g}{speed} "
             f"after {stats['friction_steps']} repair steps", lam=lam, ratio=best)
+
+    def _spend(self, stats, attempt_start: int) -> None:
+        """Count one Jacobian-sized rollout against the plan's and the attempt's budgets.
+
+        Raises:
+            _Budget: the plan's ``max_jacobians`` are spent.
+            _Failure: this attempt's ``attempt_jacobians`` are.
+        """
+        cfg = self.config
+        if stats["jacobian_evals"] >= cfg.max_jacobians:
+            raise _Budget(f"budget of {cfg.max_jacobians} Jacobian evaluations exhausted")
+        if stats["jacobian_evals"] - attempt_start >= cfg.attempt_jacobians:
+            raise _Failure(f"path attempt exceeded {cfg.attempt_jacobians} Jacobian evaluations")
+        stats["jacobian_evals"] += 1
 
     def _correct(self, x0, goal, lam, stats, iters: int = 3) -> np.ndarray | None:
         """Newton steps back to |r| < tol/10 from λ (None if ``iters`` do not get there)."""
