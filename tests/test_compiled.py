@@ -366,16 +366,20 @@ def test_plates_cf4_redoes_only_the_rows_that_need_the_generic_solve(monkeypatch
 
 # -- the planner's rollouts on one body: Plates(surface) through a private ShapeBatch -----------
 def _one_body(kind: str):
-    from rollrl.geometry import Ellipsoid, StarSurface
+    from rollrl.geometry import Ellipsoid, FittedEllipsoid, StarSurface
+    from rollrl.geometry.so3 import random_rotations
 
     if kind == "ellipsoid":
         return Ellipsoid((0.035, 0.03, 0.022))
+    if kind == "fitted":  # turned and moved off the origin: the reconstruction's ellipsoids
+        R = random_rotations(1, np.random.default_rng(7))[0]
+        return FittedEllipsoid((0.002, -0.001, 0.003), (0.035, 0.03, 0.022), R)
     star = StarSurface.random(6, seed=2, amplitude=0.15)
     assert star.is_convex
     return star
 
 
-@pytest.mark.parametrize("kind", ["ellipsoid", "star"])
+@pytest.mark.parametrize("kind", ["ellipsoid", "fitted", "star"])
 def test_one_body_support_batch_matches_the_surface(kind):
     """ShapeBatch.of_surface answers as the surface's own support map, to round-off.
 
@@ -393,7 +397,8 @@ def test_one_body_support_batch_matches_the_surface(kind):
     assert not batch.take_failures().any()
 
 
-@pytest.mark.parametrize("kind", ["ellipsoid", pytest.param("star", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("kind", ["ellipsoid", "fitted",
+                                  pytest.param("star", marks=pytest.mark.slow)])
 def test_planner_rollouts_on_one_body_are_compiled_and_match_numpy(monkeypatch, kind):
     """The endpoint map of Plates(Ellipsoid) / Plates(StarSurface) in the compiled plates step
     against the numpy model: the endpoints, their Jacobian, and a plan on each.

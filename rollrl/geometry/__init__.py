@@ -4,12 +4,20 @@
 (:mod:`~rollrl.geometry.support`).
 """
 
-from rollrl.geometry.analytic import Cylinder, Ellipsoid, Plane, Sphere, ellipsoid_radius
+from rollrl.geometry.analytic import (
+    Cylinder,
+    Ellipsoid,
+    FittedEllipsoid,
+    Plane,
+    Sphere,
+    ellipsoid_radius,
+)
 from rollrl.geometry.harmonics import HarmonicsJet, n_coefficients, real_sph_harm
 from rollrl.geometry.polyhedron import Polyhedron
 from rollrl.geometry.revolution import ProfileJet, SurfaceOfRevolution
 from rollrl.geometry.star import ConvexityReport, StarSurface
 from rollrl.geometry.support import ShapeBatch, SupportBody
+from rollrl.geometry.support_harmonics import SupportHarmonicSurface
 from rollrl.geometry.surface import ContactGeometry, Surface, SurfaceJet
 
 __all__ = [
@@ -17,6 +25,7 @@ __all__ = [
     "ConvexityReport",
     "Cylinder",
     "Ellipsoid",
+    "FittedEllipsoid",
     "HarmonicsJet",
     "Plane",
     "Polyhedron",
@@ -25,6 +34,7 @@ __all__ = [
     "Sphere",
     "StarSurface",
     "SupportBody",
+    "SupportHarmonicSurface",
     "Surface",
     "SurfaceJet",
     "SurfaceOfRevolution",

@@ -7,6 +7,8 @@ Charts (α = (u, v)):
   azimuth and v the elevation (|v| < π/2 off the poles).  K = I/r, T = (tan v / r, 0).
 - :class:`Ellipsoid`: c = center + diag(a, b, c)·d(u, v), same angles (not an orthogonal
   chart unless a = b; the general M of :mod:`rollrl.geometry.surface` covers it).
+- :class:`FittedEllipsoid`: any ellipsoid, c = center + R diag(a) d(u, v) (R its principal
+  axes; the fitted ellipsoids of :mod:`rollrl.reconstruction`).
 - :class:`Cylinder`: c = center + (a cos u, a sin u, v), u the angle and v the height (not
   closed, not a direction chart); M = diag(a, 1), K = diag(1/a, 0), T = 0.
 """
@@ -20,7 +22,7 @@ from rollrl.errors import InvalidInputError
 from rollrl.geometry.charts import direction_jet, direction_parameters
 from rollrl.geometry.surface import Surface, SurfaceJet
 
-__all__ = ["Cylinder", "Ellipsoid", "Plane", "Sphere", "ellipsoid_radius"]
+__all__ = ["Cylinder", "Ellipsoid", "FittedEllipsoid", "Plane", "Sphere", "ellipsoid_radius"]
 
 
 def _scaled_direction_jet(center: np.ndarray, scale, uv) -> SurfaceJet:
@@ -179,3 +181,85 @@ class Cylinder(Surface):
         c_uu = np.stack([-a * cu, -a * su, z], axis=-1)
         zero = np.zeros_like(c)
         return SurfaceJet(c, c_u, c_v, c_uu, zero, zero.copy())
+
+
+class FittedEllipsoid(Surface):
+    """An ellipsoid with centre c, semi-axes a and principal axes R (columns), body frame.
+
+    Chart by the directions of the principal frame: c(u, v) = c + R (a ⊙ d(u, v)), so the
+    poles of the chart are ±a₃ r₃.  Support point in closed form:
+    s(n) = c + W n / √(nᵀ W n) with W = R diag(a²) Rᵀ.  :meth:`radial_distance` gives the
+    distance from the body origin along a direction (the chart is not radial, so this is not
+    called ``radius``: a ``radius`` method marks a radial chart, as on a StarSurface).
+
+    Args:
+        center: c, [3] (m).
+        semi_axes: a, [3] (m), > 0.
+        axes: R, [3, 3], orthonormal.
+        name: used in messages.
+    """
+
+    is_convex = True
+    centrally_symmetric = True
+    azimuth_elevation_chart = True
+
+    def __init__(self, center, semi_axes, axes, name: str | None = None):
+        self.center = np.asarray(center, dtype=np.float64).reshape(3)
+        self.semi_axes = np.asarray(semi_axes, dtype=np.float64).reshape(3)
+        self.axes = np.asarray(axes, dtype=np.float64).reshape(3, 3)
+        if not np.all(np.isfinite(self.semi_axes)) or np.any(self.semi_axes <= 0):
+            raise InvalidInputError(f"FittedEllipsoid: semi_axes must be > 0, got {self.semi_axes}")
+        if np.abs(self.axes.T @ self.axes - np.eye(3)).max() > 1e-9:
+            raise InvalidInputError("FittedEllipsoid: axes must be an orthonormal matrix")
+        W = self.axes @ np.diag(self.semi_axes**2) @ self.axes.T
+        self._W = 0.5 * (W + W.T)
+        self.shape_matrix = self._W
+        """W = R diag(a²) Rᵀ (m²): s(n) = c + W n / √(nᵀWn) (what :class:`ShapeBatch` reads)."""
+        Ainv = self.axes @ np.diag(self.semi_axes**-2) @ self.axes.T
+        self._A = 0.5 * (Ainv + Ainv.T)  # (X − c)ᵀ A (X − c) = 1
+        self.name = name or (
+            f"FittedEllipsoid(semi_axes={self.semi_axes.round(6).tolist()}, "
+            f"center={self.center.round(6).tolist()})"
+        )
+
+    def jet(self, uv) -> SurfaceJet:
+        """Point and partials of c + R (a ⊙ d(u, v)), [..., 2] -> [..., 3] each."""
+        d = direction_jet(np.asarray(uv, dtype=np.float64))
+        Ra = self.axes * self.semi_axes  # R diag(a)
+        lin = [x @ Ra.T for x in (d.c, d.c_u, d.c_v, d.c_uu, d.c_uv, d.c_vv)]
+        return SurfaceJet(self.center + lin[0], *lin[1:])
+
+    def initial_parameters(self, n: np.ndarray) -> np.ndarray:
+        """Chart parameters of s(n) (exact; the closed form needs no start)."""
+        return self.support_parameters(n)
+
+    def support_parameters(self, n, uv0=None, **_):
+        """Chart parameters of s(n) in closed form, [..., 3] -> [..., 2]."""
+        s = self.support_point(n) - self.center
+        return direction_parameters((s @ self.axes) / self.semi_axes)
+
+    def support_point(self, n, uv0=None):
+        """s(n) in closed form, [..., 3] -> [..., 3]."""
+        n = directions("n", n)
+        Wn = n @ self._W
+        return self.center + Wn / np.sqrt(np.sum(n * Wn, axis=-1, keepdims=True))
+
+    def radial_distance(self, u, v) -> np.ndarray:
+        """Distance from the body origin to the surface along d(u, v) (m).
+
+        Raises:
+            InvalidInputError: the origin is not inside the ellipsoid.
+        """
+        u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+        cv = np.cos(v)
+        d = np.stack([cv * np.cos(u), cv * np.sin(u), np.sin(v)], axis=-1)
+        # |t d − c|²_A = 1:  t² dᵀAd − 2t dᵀAc + cᵀAc − 1 = 0, positive root.
+        k0 = float(self.center @ self._A @ self.center) - 1.0
+        if k0 >= 0:
+            raise InvalidInputError(
+                f"{self.name}: the body origin is not inside the ellipsoid, so it has no radius "
+                "function about the origin"
+            )
+        a = np.einsum("...i,ij,...j->...", d, self._A, d)
+        bh = -(d @ (self._A @ self.center))
+        return -k0 / (bh + np.sqrt(bh * bh - a * k0))

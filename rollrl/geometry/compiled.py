@@ -588,6 +588,9 @@ def _solve_rows(F, rows, n, uv0, tol, max_iter, tab, work, uv_out, ok, points, x
 def support_row(r, x0, x1, x2, batch, tol, max_iter, tab, work, scratch, s_out, n_out, uv0):
     """Support point of row r of a ShapeBatch for the direction (x0, x1, x2) (not unit).
 
+    Inlined into the kernels of :mod:`rollrl.kinematics.plates`, whose numba cache does not
+    see this file: edit that file too when this changes (its ``_contacts_all`` says why).
+
     ``batch`` is the tuple (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv,
     slot_n, slot_s, slot_uv, slot_ok, slot_xy, slot_inv, slot_pred) of
     :func:`batch_support` (the slots updated in place); scratch: (n [3], α [2], point [3],
@@ -605,12 +608,14 @@ def support_row(r, x0, x1, x2, batch, tol, max_iter, tab, work, scratch, s_out, 
     x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
     n_out[0], n_out[1], n_out[2] = x0, x1, x2
     obj = assignment[r]
-    if closed[obj]:
-        a0 = axes[obj, 0] ** 2 * x0
-        a1 = axes[obj, 1] ** 2 * x1
-        a2 = axes[obj, 2] ** 2 * x2
+    if closed[obj]:  # axes[obj] = (W row-major, m): s = m + W n / √(nᵀWn)
+        a0 = axes[obj, 0] * x0 + axes[obj, 1] * x1 + axes[obj, 2] * x2
+        a1 = axes[obj, 3] * x0 + axes[obj, 4] * x1 + axes[obj, 5] * x2
+        a2 = axes[obj, 6] * x0 + axes[obj, 7] * x1 + axes[obj, 8] * x2
         h = math.sqrt(x0 * a0 + x1 * a1 + x2 * a2)
-        s_out[0], s_out[1], s_out[2] = a0 / h, a1 / h, a2 / h
+        s_out[0] = axes[obj, 9] + a0 / h
+        s_out[1] = axes[obj, 10] + a1 / h
+        s_out[2] = axes[obj, 11] + a2 / h
         return -1
     score0 = -2.0
     score1 = -2.0
@@ -695,7 +700,7 @@ def batch_support(n_raw, assignment, closed, axes, sym, F, degree, grid_pts, gri
     """The whole support query of a ShapeBatch (support.ShapeBatch), row by row.
 
     Row b of n_raw [B, 3] belongs to object assignment[b]: closed-form rows (``closed``: the
-    ellipsoid a² n / √(n·a² n) with semi-axes ``axes``), else the warm-started harmonic solve
+    ellipsoid m + W n / √(nᵀWn), ``axes`` its (W, m)), else the warm-started harmonic solve
     of degree ``degree[object]`` (F [n_obj, p] padded to the tables' degree) with the two slots
     per row (n, s, α, ok, x-y frame, (K M)⁻¹, predictor flag; updated in place), exactly the
     bookkeeping of ``ShapeBatch._harmonic_support``: a stored direction returns its point, a

@@ -25,7 +25,7 @@ point beyond a pole, (u, v) with |v| > π/2, gives the harmonic at the direction
 represents, and the values, the u-derivatives (which vanish there) and the v-derivatives are
 finite and smooth at and through the poles.  θ-derivatives come from the ladder identity
 dP̄_l^m/dθ = ½[√((l+m)(l−m+1)) P̄_l^{m−1} − √((l−m)(l+m+1)) P̄_l^{m+1}] (P̄_l^{−1} = −P̄_l^1),
-applied twice for the second derivative, so no division by cos v occurs anywhere.
+applied k times for the k-th derivative (k ≤ 3), so no division by cos v occurs anywhere.
 
 Why not scipy.special here: ``sph_legendre_p_all(N, N, θ, diff_n=2)`` gives the same P̄ (with
 the phase) and serves the tests as the reference, but it also fills the negative orders and
@@ -203,7 +203,7 @@ def _ladder(N: int, F: np.ndarray) -> np.ndarray:
 
 
 def _legendre_jet(N: int, v: np.ndarray, derivatives: int) -> list[np.ndarray]:
-    """[P̄] or [P̄, dP̄/dθ] or [P̄, dP̄/dθ, d²P̄/dθ²] at flat elevations v, each [N+1, N+1, n]."""
+    """[P̄, dP̄/dθ, …, dᵏP̄/dθᵏ] (k = ``derivatives`` ≤ 3) at flat elevations v, each [N+1, N+1, n]."""
     out = [_legendre(N, np.sin(v), np.cos(v))]
     for _ in range(derivatives):
         out.append(_ladder(N, out[-1]))
@@ -239,10 +239,15 @@ def _harmonics_flat(N: int, u: np.ndarray, v: np.ndarray, derivatives: int) -> l
     return [Y, Y_u, Y_v, -(m**2) * Y, -Pk[1] * trig_u, Pk[2] * trig]
 
 
-def _prepare(degree, u, v, derivatives) -> tuple[int, tuple[int, ...], np.ndarray, np.ndarray]:
+def _prepare(
+    degree, u, v, derivatives, max_derivatives: int = 2
+) -> tuple[int, tuple[int, ...], np.ndarray, np.ndarray]:
     N = _check_degree(degree)
-    if derivatives not in (0, 1, 2):
-        raise InvalidInputError(f"derivatives must be 0, 1 or 2, got {derivatives!r}")
+    if derivatives not in range(max_derivatives + 1):
+        orders = ", ".join(map(str, range(max_derivatives)))
+        raise InvalidInputError(
+            f"derivatives must be {orders} or {max_derivatives}, got {derivatives!r}"
+        )
     u = as_array("u", u)
     v = as_array("v", v)
     try:
@@ -261,7 +266,8 @@ def real_sph_harm(degree: int, u, v, derivatives: int = 0) -> HarmonicsJet:
         degree: maximum degree N (0 ≤ N ≤ :data:`MAX_DEGREE`).
         u: azimuth (rad), any shape broadcasting with ``v``.
         v: elevation (rad); any real value (|v| > π/2 reads as the direction d(u, v)).
-        derivatives: 0 (values), 1 (and first partials) or 2 (and second partials).
+        derivatives: 0 (values), 1 (and first partials) or 2 (and second partials); the third
+            partials are :func:`harmonic_series`'s only (no design matrix needs them).
 
     Returns:
         A :class:`HarmonicsJet` of [..., p] arrays, p = (N + 1)², columns ordered as in
@@ -290,11 +296,11 @@ def harmonic_series(coefficients: np.ndarray, u, v, derivatives: int = 0) -> lis
         coefficients: f, [p] with p = (N + 1)² (order of :func:`harmonic_indices`).
         u: azimuth (rad), broadcasting with ``v``.
         v: elevation (rad).
-        derivatives: 0, 1 or 2.
+        derivatives: 0, 1, 2 or 3.
 
     Returns:
-        [ρ] or [ρ, ρ_u, ρ_v] or [ρ, ρ_u, ρ_v, ρ_uu, ρ_uv, ρ_vv], each shaped like the broadcast
-        of u and v.
+        [ρ] or [ρ, ρ_u, ρ_v] or [ρ, ρ_u, ρ_v, ρ_uu, ρ_uv, ρ_vv] or, with derivatives=3, those
+        six and [ρ_uuu, ρ_uuv, ρ_uvv, ρ_vvv] (ten), each shaped like the broadcast of u and v.
 
     >>> f = np.zeros(4); f[3] = np.sqrt(4 * np.pi / 3)  # ρ = d_x
     >>> [float(np.round(x, 12)) for x in harmonic_series(f, 0.5, 0.0, derivatives=1)]
@@ -303,7 +309,7 @@ def harmonic_series(coefficients: np.ndarray, u, v, derivatives: int = 0) -> lis
     f = as_array("coefficients", coefficients)
     if f.ndim != 1:
         raise InvalidInputError(f"coefficients must be a 1-D array [p], got shape {f.shape}")
-    N, shape, u, v = _prepare(degree_from_count(f.shape[0]), u, v, derivatives)
+    N, shape, u, v = _prepare(degree_from_count(f.shape[0]), u, v, derivatives, 3)
     t = _tables(N)
     Fc = np.zeros((N + 1, N + 1))
     Fs = np.zeros((N + 1, N + 1))
@@ -311,7 +317,7 @@ def harmonic_series(coefficients: np.ndarray, u, v, derivatives: int = 0) -> lis
     Fc[t.l[pos], t.m[pos]] = np.where(t.m[pos] == 0, 1.0, np.sqrt(2.0)) * f[pos]
     Fs[t.l[neg], -t.m[neg]] = np.sqrt(2.0) * f[neg]
     m = np.arange(N + 1)[:, None]
-    out = [np.empty(u.shape[0]) for _ in range((1, 3, 6)[derivatives])]
+    out = [np.empty(u.shape[0]) for _ in range((1, 3, 6, 10)[derivatives])]
     chunk = max(256, 4_000_000 // (N + 1) ** 2)  # bounds each [N+1, N+1, n] table (~32 MB)
     for start in range(0, u.shape[0], chunk):
         sl = slice(start, start + chunk)
@@ -321,13 +327,18 @@ def harmonic_series(coefficients: np.ndarray, u, v, derivatives: int = 0) -> lis
             for F in _legendre_jet(N, v[sl], derivatives)
         ]
         even = [np.sum(C * cos_mu + S * sin_mu, axis=0) for C, S in CS]  # Σ C cos + S sin
-        odd = [np.sum(m * (S * cos_mu - C * sin_mu), axis=0) for C, S in CS[:2]]  # ∂/∂u of it
+        n_odd = 3 if derivatives == 3 else 2
+        odd = [np.sum(m * (S * cos_mu - C * sin_mu), axis=0) for C, S in CS[:n_odd]]  # ∂/∂u of it
         res = [even[0]]
         if derivatives >= 1:
             res += [odd[0], -even[1]]
-        if derivatives == 2:
+        if derivatives >= 2:
             res += [-np.sum(m**2 * (CS[0][0] * cos_mu + CS[0][1] * sin_mu), axis=0)]
             res += [-odd[1], even[2]]
+        if derivatives == 3:  # ∂/∂v = −∂/∂θ; each ∂/∂u multiplies order m's terms by m
+            res += [-np.sum(m**3 * (CS[0][1] * cos_mu - CS[0][0] * sin_mu), axis=0)]
+            res += [np.sum(m**2 * (CS[1][0] * cos_mu + CS[1][1] * sin_mu), axis=0)]
+            res += [odd[2], -even[3]]
         for dst, src in zip(out, res, strict=True):
             dst[sl] = src
     return [o.reshape(shape) for o in out]

@@ -36,7 +36,7 @@ from rollrl.errors import (
     SingularConfigurationError,
 )
 from rollrl.geometry import compiled
-from rollrl.geometry.analytic import Ellipsoid, Sphere
+from rollrl.geometry.analytic import Ellipsoid, FittedEllipsoid, Sphere
 from rollrl.geometry.charts import direction_jet, direction_parameters, radial_jet
 from rollrl.geometry.harmonics import (
     n_coefficients,
@@ -61,7 +61,9 @@ class SupportBody(Protocol):
     """What :class:`ShapeBatch` reads of a body."""
 
     semi_axes: tuple[float, float, float] | None
-    """(a, b, c) in m of a sphere or an ellipsoid (closed-form support map), else None."""
+    """(a, b, c) in m of a sphere or an ellipsoid (closed-form support map), else None.  An
+    ellipsoid that is turned or moved also has ``shape_matrix`` W [3, 3] (m²) and ``center`` m
+    [3] (m): s(n) = m + W n / √(nᵀWn) (without them W = diag(a², b², c²), m = 0)."""
     coefficients: np.ndarray
     """f of ρ (body frame, m), [(N + 1)²] at the body's own degree N (used where
     ``semi_axes`` is None)."""
@@ -245,6 +247,19 @@ class _Body:
     semi_axes: tuple[float, float, float] | None
     coefficients: np.ndarray
     centrally_symmetric: bool
+    shape_matrix: np.ndarray | None = None
+    center: np.ndarray | None = None
+
+
+def _closed_form(body) -> np.ndarray:
+    """(W row-major, m) of a closed-form body, [12] (:attr:`SupportBody.semi_axes`)."""
+    W = getattr(body, "shape_matrix", None)
+    if body.semi_axes is None:
+        return np.concatenate([np.eye(3).reshape(-1), np.zeros(3)])
+    if W is None:
+        return np.concatenate([np.diag(np.square(body.semi_axes)).reshape(-1), np.zeros(3)])
+    return np.concatenate([np.asarray(W, dtype=np.float64).reshape(-1),
+                           np.asarray(body.center, dtype=np.float64).reshape(3)])
 
 
 _BODY_METHODS = ("jet", "point", "support_parameters", "support_point", "support_function")
@@ -304,7 +319,8 @@ class ShapeBatch(Surface):
             raise InvalidInputError(f"ShapeBatch: tol must be in (0, 1e-2) rad, got {tol!r}")
         self._tol = float(tol)
         self.objects = tuple(objects)
-        self._axes = np.array([o.semi_axes or (1.0, 1.0, 1.0) for o in self.objects])
+        # Closed-form bodies as (W, m) [12] each: s(n) = m + W n / √(nᵀWn).
+        self._axes = np.stack([_closed_form(o) for o in self.objects])
         self._closed = np.array([o.semi_axes is not None for o in self.objects])
         self._sym = np.array([o.centrally_symmetric for o in self.objects])
         self._degree = np.array([round(np.sqrt(o.coefficients.shape[0])) - 1
@@ -353,7 +369,8 @@ class ShapeBatch(Surface):
         """``size`` rows of one body, or None where ``surface`` has no ShapeBatch form.
 
         The forms: a :class:`~rollrl.geometry.analytic.Sphere` or
-        :class:`~rollrl.geometry.analytic.Ellipsoid` about the origin (closed form), a
+        :class:`~rollrl.geometry.analytic.Ellipsoid` about the origin, any
+        :class:`~rollrl.geometry.analytic.FittedEllipsoid` (closed forms), a
         :class:`~rollrl.geometry.star.StarSurface` (the warm-started harmonic solve, to
         ``tol``: the default is the tolerance of :meth:`Surface.support_parameters`, so the
         support points agree with the surface's own to round-off).  A subclass that redefines
@@ -366,6 +383,9 @@ class ShapeBatch(Surface):
                 return None
             axes = surface.semi_axes if isinstance(surface, Ellipsoid) else [surface.radius] * 3
             body = _Body(tuple(float(a) for a in axes), np.zeros(1), True)
+        elif _plain(surface, FittedEllipsoid):
+            body = _Body(tuple(float(a) for a in surface.semi_axes), np.zeros(1), True,
+                         surface.shape_matrix, surface.center)
         elif _plain(surface, StarSurface, ("radius", "radius_jet")):
             body = _Body(None, surface.coefficients, surface.centrally_symmetric)
         else:
@@ -486,8 +506,10 @@ class ShapeBatch(Surface):
         closed = self._closed[obj]
         out = np.empty_like(n)
         if closed.any():
-            a2n = self._axes[obj[closed]] ** 2 * n[closed]
-            out[closed] = a2n / np.sqrt(np.sum(n[closed] * a2n, axis=-1, keepdims=True))
+            Wm = self._axes[obj[closed]]
+            Wn = np.einsum("kij,kj->ki", Wm[:, :9].reshape(-1, 3, 3), n[closed])
+            out[closed] = Wm[:, 9:] + Wn / np.sqrt(np.sum(n[closed] * Wn, axis=-1,
+                                                           keepdims=True))
         harm = np.flatnonzero(~closed)
         if harm.size:
             out[harm] = self._harmonic_support(harm, n[harm])

@@ -754,8 +754,14 @@ def _contacts_all(x, batch, tol, max_iter, tab, dirs, s_top, s_bot, n_unit, bad_
 
     :meth:`Plates.contacts`: the support query of n = Rᵀe_z of every row, then of −n, each
     one call of :func:`~rollrl.geometry.compiled.batch_support` (the signature its Python-level
-    callers compile, so the solve is not compiled once more here); dirs [B, 3] and the bad_*
-    arrays and n_unit are scratch.  Returns False when a solve is left to the generic one.
+    callers compile, so the solve is not compiled once more here; closed-form rows are any
+    ellipsoid m + W n / √(nᵀWn)); dirs [B, 3] and the bad_* arrays and n_unit are scratch.
+    Returns False when a solve is left to the generic one.
+
+    numba's cache keys each kernel on its own file only: the helpers of
+    :mod:`rollrl.geometry.compiled` inlined here are not part of the key, so an edit to them
+    must come with an edit to this file (or a cleared ``__pycache__``), or the kernels cached
+    here keep running the old helpers.
     """
     (assignment, closed, axes, sym, F, degree, grid_pts, grid_uv, slot_n, slot_s, slot_uv,
      slot_ok, slot_xy, slot_inv, slot_pred) = batch
