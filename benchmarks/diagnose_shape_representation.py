@@ -35,7 +35,9 @@ from rollrl.geometry.analytic import ellipsoid_radius
 from rollrl.geometry.mesh import icosphere
 from rollrl.geometry.star import StarSurface
 from rollrl.geometry.support_harmonics import support_is_convex
+from rollrl.reconstruction.ellipsoid_fit import fit_ellipsoid
 from rollrl.reconstruction.harmonic_fit import design_matrix, penalty_weights
+from rollrl.reconstruction.support_fit import fit_support
 
 
 def radius_and_support(obj, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +56,7 @@ def _ridge(X: np.ndarray, y: np.ndarray, lam: float, degree: int) -> np.ndarray:
 
 
 def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int],
-           episodes: int) -> None:
+           episodes: int, prior: float = 1.0) -> None:
     """The ``--stream`` table (module doc)."""
     import os
     import sys
@@ -75,7 +77,7 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
           f"rolling (true contacts and pose), fits of degree {degree} (λ = {lam:g}): the "
           "largest error over the sphere of ρ / of h, relative to the mean, each c (convex) or "
           "N; median over its episodes")
-    print(f"{'body':22s} {'episodes':>8s}  " + "  ".join(f"{'k=' + str(k):>20s}" for k in steps))
+    print(f"{'body':22s} {'episodes':>8s}  " + "  ".join(f"{'k=' + str(k):>36s}" for k in steps))
     for j, obj in enumerate(objs):
         if aspect_ratio(obj) < min_aspect:
             continue
@@ -98,11 +100,16 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
                     r = np.linalg.norm(P, axis=1)
                     f = _ridge(design_matrix(degree, P / r[:, None]), r, lam, degree)
                     g = _ridge(design_matrix(degree, N), np.sum(P * N, axis=1), lam, degree)
+                    q = fit_support(P, N, degree, lam)  # heights and the contacts' offsets
+                    e = fit_ellipsoid(P[None], N[None], prior_weight=prior)
+                    h_e = d @ e.center[0] + np.sqrt(np.einsum("ki,ij,kj->k", d, e.shape[0], d))
                     X = design_matrix(degree, d)
                     cells[t + 1].append((
                         np.abs(X @ f - rho_true).max() / rho_true.mean(),
                         StarSurface(f, degree).is_convex,
-                        np.abs(X @ g - h_true).max() / h_true.mean(), support_is_convex(g)))
+                        np.abs(X @ g - h_true).max() / h_true.mean(), support_is_convex(g),
+                        np.abs(X @ q - h_true).max() / h_true.mean(), support_is_convex(q),
+                        np.abs(h_e - h_true).max() / h_true.mean()))
                 action, _ = agent.predict(obs, deterministic=True)
                 obs, _, term, trunc, _ = env.step(action)
                 if term or trunc:
@@ -112,12 +119,14 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
         for k in steps:
             c = cells[k]
             if not c:
-                row.append(f"{'–':>20s}")
+                row.append(f"{'–':>36s}")
                 continue
             e = np.array(c, dtype=float)
             row.append(f"{np.median(e[:, 0]):6.1%} {int(e[:, 1].sum())}c / "
-                       f"{np.median(e[:, 2]):5.1%} {int(e[:, 3].sum())}c")
-        print(f"{obj.name:22s} {done:8d}  " + "  ".join(f"{x:>20s}" for x in row), flush=True)
+                       f"{np.median(e[:, 2]):5.1%} {int(e[:, 3].sum())}c / "
+                       f"{np.median(e[:, 4]):5.1%} {int(e[:, 5].sum())}c / "
+                       f"{np.median(e[:, 6]):5.1%}")
+        print(f"{obj.name:22s} {done:8d}  " + "  ".join(f"{x:>36s}" for x in row), flush=True)
     print("(after each pair: how many of the episodes that lasted k steps gave a convex fit)")
 
 
@@ -137,13 +146,15 @@ def main() -> None:
     ap.add_argument("--lam", type=float, default=1e-7, help="ridge λ (the env's default)")
     ap.add_argument("--steps", type=int, nargs="+", default=[4, 8, 12, 20, 40])
     ap.add_argument("--episodes", type=int, default=3, help="episodes per body (--stream)")
+    ap.add_argument("--prior", type=float, default=1.0,
+                    help="the ellipsoid fit's prior weight (--stream)")
     args = ap.parse_args()
     if args.stream is not None:
         if args.fit_degree < 0 or args.lam < 0 or args.episodes < 1 or min(args.steps) < 1:
             ap.error(f"--fit-degree, --lam ≥ 0, --episodes, --steps ≥ 1, got {args.fit_degree}, "
                      f"{args.lam}, {args.episodes}, {args.steps}")
         stream(args.stream, args.min_aspect, args.fit_degree, args.lam, sorted(args.steps),
-               args.episodes)
+               args.episodes, args.prior)
         return
     if any(n < 0 for n in args.degrees):
         ap.error(f"--degrees must be ≥ 0, got {args.degrees}")
@@ -154,7 +165,7 @@ def main() -> None:
     print(f"{args.set}/{args.split}: {len(bodies)} bodies, {len(d)} directions; per degree N: "
           "the largest error of the best degree-N fit of ρ / of h, relative to the mean, each "
           "with c (a convex body) or N (not)")
-    print(f"{'body':28s} {'aspect':>6s}  " + "  ".join(
+    print(f"{'body':36s} {'aspect':>6s}  " + "  ".join(
         f"{'N=' + str(n):>22s}" for n in args.degrees))
     for i in range(len(bodies)):
         obj = bodies[i]
@@ -168,7 +179,7 @@ def main() -> None:
             convex = StarSurface(f, n).is_convex
             cells.append(f"{e_rho:6.1%} {'c' if convex else 'N'} / {e_h:5.1%} "
                          f"{'c' if support_is_convex(g) else 'N'}")
-        print(f"{obj.name:28s} {aspect_ratio(obj):6.2f}  " + "  ".join(
+        print(f"{obj.name:36s} {aspect_ratio(obj):6.2f}  " + "  ".join(
             f"{c:>22s}" for c in cells), flush=True)
 
 

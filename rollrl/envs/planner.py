@@ -209,8 +209,8 @@ def _build_policy(model, config: PlannerConfig, dt: float, max_speed: float,
 def _same_body(a, b) -> bool:
     """Whether two kinematic models hold the same body.
 
-    The same object, or surfaces of one type with the same radius, semi-axes or harmonic
-    coefficients: a re-plan on it needs no new planner.
+    The same object, or surfaces of one type with the same data (radius, semi-axes, harmonic
+    coefficients, centre and axes): a re-plan on it needs no new planner.
     """
     if a is b:
         return True
@@ -219,12 +219,17 @@ def _same_body(a, b) -> bool:
         return False
     if sa is sb:
         return True
-    for name in ("coefficients", "semi_axes", "radius"):  # data, not methods (a star's radius)
+    seen = False
+    for name in ("coefficients", "semi_axes", "radius", "center", "axes"):
+        # data, not methods (a star's radius)
         va, vb = (None if callable(v) else v for v in (getattr(sa, name, None),
                                                         getattr(sb, name, None)))
-        if va is not None or vb is not None:
-            return va is not None and vb is not None and np.array_equal(va, vb)
-    return False
+        if va is None and vb is None:
+            continue
+        if va is None or vb is None or not np.array_equal(va, vb):
+            return False
+        seen = True
+    return seen
 
 
 class InEnvPlanner:

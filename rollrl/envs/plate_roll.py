@@ -179,6 +179,8 @@ class PlateRollEnv(RollingEnv):
     | `sensor_rate` | 66.7 | F/T readings per second (Hz, 200/3); k = round(dt·rate) per step ⁵ |
     | `pose_correction` | False | correct R̂, ô with the reconstruction (iterated EKF) ⁶ |
     | `observe_pose_residual` | False | add the observation field `pose_residual` ⁶ |
+    | `planner_shape` | "harmonics" | the body planners plan on: "harmonics" or "ellipsoid" |
+    | `ellipsoid_prior` | 0.1 | the ellipsoid fit's pull towards a sphere |
     | `grasp_force` | 5.0 | N |
     | `substeps` | 1 | CF4 steps per control period (the fewest, with `step_tolerance`) |
     | `step_tolerance` | 1e-5 | truth's orientation error allowed per step (rad; None: fixed |
@@ -363,7 +365,8 @@ class ObservationConfig:
 
 
 _SENSING_ARGUMENTS = ("shape_degree", "shape_lambda", "shape_every", "sensor_rate",
-                      "pose_correction", "observe_pose_residual")
+                      "pose_correction", "observe_pose_residual", "planner_shape",
+                      "ellipsoid_prior")
 
 
 @dataclass(frozen=True)

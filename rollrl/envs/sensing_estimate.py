@@ -34,6 +34,10 @@ from rollrl.errors import InvalidInputError, RollrlError
 __all__ = ["SensingConfig", "SensingEstimate", "drift_envelope"]
 
 
+PLANNER_SHAPES = ("harmonics", "ellipsoid")
+"""The bodies a sensing env's planners can plan on (:attr:`SensingConfig.planner_shape`)."""
+
+
 @dataclass(frozen=True)
 class SensingConfig:
     """Settings of the sensing observations (PlateRoll without ``privileged``)."""
@@ -98,6 +102,18 @@ class SensingConfig:
     observe_pose_residual: bool = False
     """Add the observation field ``pose_residual``: the correction's normalized residual
     ‖r‖/(σ√8) after the update and the prior's σ_θ (rad); zeros where not corrected."""
+    planner_shape: str = "harmonics"
+    """The body the planners of a sensing env plan on (:meth:`SensingEstimate.surface`; the
+    observation is the same either way): ``harmonics``, the streaming radial fit where it is
+    convex, else a sphere of its mean radius; ``ellipsoid``, the ellipsoid whose support map
+    best passes through every located contact with its plate's normal
+    (:func:`~rollrl.reconstruction.ellipsoid_fit.fit_ellipsoid`: convex from the first
+    reading, closed-form support map)."""
+    ellipsoid_prior: float = 0.1
+    """The ellipsoid fit's pull towards the sphere of the contacts' mean height
+    (``prior_weight``; 0.1: on the long held-out ellipsoids, fitted to the true contacts of the
+    headline agent's own rolling, 0.7–2.2 % off over the whole sphere after 8 steps against
+    4.7–12 % at 1, ``benchmarks/diagnose_shape_representation.py --stream``)."""
 
     def __post_init__(self):
         if not 0 <= int(self.shape_degree) <= 10:
@@ -123,6 +139,12 @@ class SensingConfig:
                 continue
             if not (np.isfinite(v) and v > 0):
                 raise InvalidInputError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.planner_shape not in PLANNER_SHAPES:
+            raise InvalidInputError(f"planner_shape must be one of {', '.join(PLANNER_SHAPES)}, "
+                                    f"got {self.planner_shape!r}")
+        if not (np.isfinite(self.ellipsoid_prior) and self.ellipsoid_prior > 0):
+            raise InvalidInputError(f"ellipsoid_prior must be a finite number > 0, got "
+                                    f"{self.ellipsoid_prior!r}")
 
     def readings_per_step(self, dt: float) -> int:
         """The F/T readings per control step of dt seconds, k = round(dt·sensor_rate).
@@ -235,6 +257,12 @@ class SensingEstimate:
         # Step at which each coverage direction was first covered (a large number: not yet).
         self.first_seen = np.full(self.coverage.covered.shape, np.iinfo(np.int64).max // 2)
         self.corrections = np.zeros(B, dtype=np.int64)  # accepted updates this episode
+        # The located contacts and their normals in the estimate's body frame, kept for the
+        # ellipsoid planners' model only ([B, capacity, 2, 3], grown by doubling).
+        self._keep = config.planner_shape == "ellipsoid"
+        self._contacts = np.zeros((B, 64 if self._keep else 0, 2, 3))
+        self._normals = np.zeros_like(self._contacts)
+        self._kept = np.zeros(B, dtype=np.int64)
 
     def begin_step(self, key, counter) -> None:
         """Start the noise draws of a control step (all its readings) for keys/counters [k]."""
@@ -295,6 +323,7 @@ class SensingEstimate:
         self.residual[mask] = 0.0
         self.first_seen[mask] = np.iinfo(np.int64).max // 2
         self.corrections[mask] = 0
+        self._kept[mask] = 0
         self.stats.reset(mask)
         self.anchor.reset(mask)
         self.anchor_f[mask] = 0.0
@@ -334,13 +363,22 @@ class SensingEstimate:
         self.end_step(physics, h, refit, t)
 
     def surface(self, row: int):
-        """The current reconstruction of sub-env ``row`` as a surface (its frame).
+        """The body the planners of sub-env ``row`` plan on, in the estimate's frame.
 
-        The fit, if it exists and is convex; else a sphere of the mean sample radius (at least
-        1 mm).
+        By :attr:`SensingConfig.planner_shape`: the radial fit, if it exists and is convex, else
+        a sphere of the mean sample radius (at least 1 mm); or the ellipsoid fitted to every
+        located contact of the episode so far and its plate's normal.
         """
         from rollrl.geometry import Sphere
 
+        if self._keep and self._kept[row] > 0:
+            from rollrl.reconstruction.ellipsoid_fit import fit_ellipsoid
+
+            k = self._kept[row]
+            fit = fit_ellipsoid(self._contacts[row:row + 1, :k].reshape(1, -1, 3),
+                                self._normals[row:row + 1, :k].reshape(1, -1, 3),
+                                prior_weight=self.config.ellipsoid_prior)
+            return fit.surface(0, name=f"the ellipsoid fitted to {2 * k} contacts")
         try:
             return self.stats.to_surface(row, self.config.shape_lambda, convexity="raise")
         except RollrlError:  # no fit yet, or a non-convex one: a sphere of the mean radius
@@ -505,6 +543,17 @@ class SensingEstimate:
         pts, mask = self.pose.body_points(self.upper, self.lower, valid)
         self.stats.add(pts, mask)
         self.coverage.add(pts, mask)
+        if self._keep and valid.any():
+            rows = np.flatnonzero(valid)
+            if self._kept.max() >= self._contacts.shape[1]:  # full: double the capacity
+                grow = np.zeros_like(self._contacts)
+                self._contacts = np.concatenate([self._contacts, grow], axis=1)
+                self._normals = np.concatenate([self._normals, grow], axis=1)
+            up = self.pose.R[rows, 2, :]  # the world's +z in the body frame: Rᵀ e_z
+            slot = self._kept[rows]
+            self._contacts[rows, slot] = pts[rows]
+            self._normals[rows, slot] = np.stack([up, -up], axis=1)
+            self._kept[rows] += 1
 
     def _refit(self, rows: np.ndarray, physics: GripperPhysics) -> None:
         """Refit the shape of rows from their streaming statistics (docs/design.md §3.7).

@@ -12,6 +12,8 @@ state)``; :func:`make_contender` builds them by name:
 - ``continuation-reconstructed``: open loop on the reconstructed shape and estimated pose;
 - ``continuation-replan``: re-plans from the estimated state every 5 steps, on the
   reconstruction as it improves;
+- ``continuation-replan-friction``: the same keeping its plans inside the cone of
+  ``continuation-friction`` (the sensing env's ``planner_shape`` says which body it plans on);
 - ``shooting``: scipy least-squares shooting, open loop, true model, privileged env;
 - ``tipping``: the search planner of ``rollrl/PolyRoll-v0`` (shortest roll sequence to the
   goal, :class:`~rollrl.envs.poly_roll.TippingPolicy`);
@@ -38,6 +40,7 @@ CONTENDERS = (
     "continuation-friction",
     "continuation-reconstructed",
     "continuation-replan",
+    "continuation-replan-friction",
     "shooting",
     "tipping",
     "random",
@@ -70,6 +73,8 @@ _SPECS = {
         "continuation-reconstructed", False, "continuation", "open_loop"
     ),
     "continuation-replan": ContenderSpec("continuation-replan", False, "continuation", "replan"),
+    "continuation-replan-friction": ContenderSpec("continuation-replan-friction", False,
+                                                  "continuation", "replan", FRICTION_MU),
     "shooting": ContenderSpec("shooting", True, "shooting", "open_loop"),
     "tipping": ContenderSpec("tipping", False, "tipping"),
     "random": ContenderSpec("random", False),
