@@ -13,6 +13,9 @@ Sets (each start and goal drawn from a fixed seed, the same for every planner):
 - ``ellipsoid``: random ellipsoids (semi-axes uniform in [15, 45] mm), orientations uniform.
 - ``reconstructed``: a star-shaped surface (degree 6, GCV) reconstructed from a 60 s
   sensing-only exploration of an ellipsoid with 1 % force noise.
+- ``fitted``: the ellipsoid fitted to the same exploration's contacts and their plate normals
+  (:func:`~rollrl.reconstruction.ellipsoid_fit.fit_ellipsoid`, prior 0.1: what a sensing env's
+  planners plan on with ``planner_shape: ellipsoid``), turned and off the origin.
 
 All planners use a Fourier basis with 3 harmonics, T = 1 s, executed on 40 steps; success is
 |r| < 1e-6 at the endpoint of a fresh rollout.  One thread (BLAS pinned before numpy loads).
@@ -85,9 +88,11 @@ def tasks(name: str, n: int, seed: int):
             goal = OrientationGoal(exp_so3(np.array([0.0, 0.0, theta])) @ R0)
             bound = 2 * R * np.sqrt(phi * (4 * np.pi - phi))
             yield ball, ball.initial_state(matrix_to_quat(R0)), goal, {"bound": bound}
-        elif name in ("ellipsoid", "reconstructed"):
+        elif name in ("ellipsoid", "reconstructed", "fitted"):
             if name == "ellipsoid":
                 surface = Ellipsoid(rng.uniform(0.015, 0.045, 3))
+            elif name == "fitted":
+                surface = fitted_surface()
             else:
                 surface = reconstructed_surface()
             sys = Plates(surface)
@@ -100,22 +105,39 @@ def tasks(name: str, n: int, seed: int):
 _RECON = {}
 
 
-def reconstructed_surface():
-    """A star surface (degree 6, GCV) reconstructed from a 60 s sensing-only exploration of an
-    ellipsoid (35/30/22 mm) with 1 % force noise (cached)."""
-    if "s" not in _RECON:
-        from rollrl.reconstruction import fit_star_surface  # optional until it lands
+def _exploration():
+    """A 60 s sensing-only exploration of an ellipsoid (35/30/22 mm) with 1 % force noise."""
+    if "x" not in _RECON:
         from rollrl.sensing import SensorNoise, explore
 
-        res = explore(
+        _RECON["x"] = explore(
             Ellipsoid((0.035, 0.03, 0.022)),
             duration=60.0,
             dt=0.02,
             seed=7,
             noise=SensorNoise(force_rel_std=0.01),
         )
-        _RECON["s"] = fit_star_surface(res.points, degree=6, lam="gcv")
+    return _RECON["x"]
+
+
+def reconstructed_surface():
+    """The star surface (degree 6, GCV) reconstructed from :func:`_exploration` (cached)."""
+    if "s" not in _RECON:
+        from rollrl.reconstruction import fit_star_surface
+
+        _RECON["s"] = fit_star_surface(_exploration().points, degree=6, lam="gcv")
     return _RECON["s"]
+
+
+def fitted_surface():
+    """The ellipsoid fitted to :func:`_exploration`'s contacts and normals (cached)."""
+    if "e" not in _RECON:
+        from rollrl.reconstruction.ellipsoid_fit import fit_ellipsoid
+
+        res = _exploration()
+        _RECON["e"] = fit_ellipsoid(res.points[None], res.normals[None],
+                                    prior_weight=0.1).surface(0)
+    return _RECON["e"]
 
 
 def run_set(name: str, n: int, seed: int, names=PLANNERS,

@@ -200,3 +200,25 @@ def test_a_sensing_env_plans_on_the_ellipsoid_of_its_contacts():
     np.testing.assert_allclose(fitted.semi_axes.max(), max(body.semi_axes), rtol=0.05)
     with pytest.raises(InvalidInputError, match="planner_shape"):
         gym.make("rollrl/PlateRoll-v0", planner_shape="mesh")
+
+
+def test_an_explorations_normals_are_the_bodys_at_its_samples():
+    """ExplorationResult.normals: the plate normals in the estimate's frame, so the true body's
+    support point of each (mapped into that frame) is the sample's true contact, to the pose
+    estimate's drift times the body's largest radius of curvature; and the ellipsoid fitted to
+    the samples with their normals is the body."""
+    from rollrl.geometry import Ellipsoid
+    from rollrl.sensing import explore
+
+    a = np.array([0.035, 0.03, 0.022])
+    res = explore(Ellipsoid(a), duration=4.0, dt=0.02, seed=3)
+    assert res.normals.shape == res.points.shape
+    R0, off = res.reference_rotation, res.reference_offset
+    s = Ellipsoid(a).support_point(res.normals @ R0) @ R0.T + off  # n in the true body frame
+    tol = (a.max() ** 2 / a.min()) * res.orientation_drift.max() + 1e-9
+    assert np.abs(s - res.true_points).max() <= tol
+    fit = fit_ellipsoid(res.points[None], res.normals[None], prior_weight=1e-3).surface(0)
+    # Noise-free sensing: the samples are off by the drift (≤ 1e-5 rad here, so ~1e-5 of a
+    # semi-axis) and the prior of 1e-3 pulls by ~1e-5 (seen: 5e-6); 2e-4 is ten times both.
+    assert res.orientation_drift.max() < 1e-5
+    np.testing.assert_allclose(np.sort(fit.semi_axes), np.sort(a), rtol=2e-4)

@@ -172,6 +172,9 @@ def _plateroll_test(ev: _Evidence) -> str:
     rows += [(n if n != "continuation" else "continuation (oracle: true shape and state)",
               "plateroll-seed0", e, n) for n in
              ("continuation", "continuation-reconstructed", "continuation-replan", "random")]
+    rows.append(("continuation-replan-friction on the ellipsoid of the located contacts and "
+                 "their normals (`--env planner_shape=ellipsoid`)", "plateroll-seed0",
+                 "eval-plateroll-test-replan-ellipsoid", "continuation-replan-friction"))
     rows += [(f"{n} (earlier env)", _MIXED, e, n) for n in
              ("continuation-reconstructed", "continuation-replan", "random")]
     rows.append(("continuation (oracle: true shape and state; earlier env)", _MIXED,
@@ -264,6 +267,21 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
         _full_row("the re-planning planner on the reconstruction, what the agent sees "
                   "(`--compare continuation-replan`; 200 episodes)",
                   ev.contender("plateroll-seed0", e + "-replan", "continuation-replan")),
+        _full_row("the same inside the friction cone (`--compare continuation-replan-friction`; "
+                  "200 episodes)",
+                  ev.contender("plateroll-seed0", e + "-replan-friction",
+                               "continuation-replan-friction")),
+        *(_full_row(f"… planning on the ellipsoid of the located contacts and their normals "
+                    f"(`--env planner_shape=ellipsoid`, seed {k}; 200 episodes)",
+                    ev.contender("plateroll-seed0", e + "-replan-ellipsoid" + tail,
+                                 "continuation-replan-friction", seed=k))
+          for k, tail in enumerate(("", "-seed1", "-seed2"))),
+        *(_full_row(f"… with the fit's prior {w} (`--env ellipsoid_prior={w}`, seed {k}; "
+                    "200 episodes)",
+                    ev.contender("plateroll-seed0", e + f"-replan-ellipsoid-prior{w}" + tail,
+                                 "continuation-replan-friction", seed=k))
+          for w, k, tail in (("0.01", 0, ""), ("0.01", 1, "-seed1"), ("0.01", 2, "-seed2"),
+                             ("1", 0, ""))),
         _full_row("the true-shape continuation planner in MuJoCo (`--compare continuation`; "
                   "200 episodes)", ev.contender("plateroll-seed0", e + "-continuation",
                                                 "continuation")),

@@ -87,6 +87,8 @@ class ExplorationResult:
         reference_offset: [3] (m).
         valid_fraction: share of readings that located contacts.
         surface: the true surface (for metrics).
+        normals: the body's outward normal at each sample of ``points`` (the plate's, in the
+            estimate's frame: R̂ᵀe_z at the upper contact, its opposite at the lower), [N, 3].
     """
 
     points: np.ndarray
@@ -98,6 +100,7 @@ class ExplorationResult:
     reference_offset: np.ndarray
     valid_fraction: float
     surface: Surface
+    normals: np.ndarray | None = None
 
     def reference_points(self, subdivisions: int = 4) -> np.ndarray:
         """Points of the true surface expressed in the estimate's frame, [V, 3] (mesh vertices)."""
@@ -159,7 +162,7 @@ def explore(
     R_true0 = true.rotation(x)[0].copy()
     o_true0 = x[0, 9:12].copy()
     offset = o_true0 - est.o[0]
-    pts, tpts, coverage, drift_r, drift_p = [], [], [], [], []
+    pts, nrm, tpts, coverage, drift_r, drift_p = [], [], [], [], [], []
     n_valid = 1
     iterator = tqdm(range(steps), desc="exploring", disable=not progress)
     for k in iterator:
@@ -174,6 +177,7 @@ def explore(
         if meas.valid[0]:
             n_valid += 1
             pts.append(p[0])
+            nrm.append(np.stack([est.R[0, 2], -est.R[0, 2]]))  # R̂ᵀe_z and −R̂ᵀe_z
             R, o = true.rotation(x)[0], x[0, 9:12]
             body = (np.stack([c_top[0], c_bot[0]]) - o) @ R  # true body frame
             tpts.append(body @ R_true0.T + offset)
@@ -191,4 +195,5 @@ def explore(
         reference_offset=offset,
         valid_fraction=n_valid / (steps + 1),
         surface=surface,
+        normals=np.concatenate(nrm) if nrm else np.zeros((0, 3)),
     )
