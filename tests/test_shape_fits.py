@@ -222,3 +222,24 @@ def test_an_explorations_normals_are_the_bodys_at_its_samples():
     # semi-axis) and the prior of 1e-3 pulls by ~1e-5 (seen: 5e-6); 2e-4 is ten times both.
     assert res.orientation_drift.max() < 1e-5
     np.testing.assert_allclose(np.sort(fit.semi_axes), np.sort(a), rtol=2e-4)
+
+
+def test_the_replanning_friction_contender_plans_in_the_cone_of_the_fitted_ellipsoid():
+    """``continuation-replan-friction`` in a sensing env with ``planner_shape: ellipsoid``: its
+    planner re-plans (mode replan), keeps inside μ = FRICTION_MU, and its body is the fitted
+    ellipsoid, whose mass the friction check takes from that body (not the true one)."""
+    from rollrl.evaluation.contenders import FRICTION_MU, make_contender
+
+    env = gym.make("rollrl/PlateRoll-v0", object_set="ellipsoids", goal_max_angle=1.0,
+                   planner_shape="ellipsoid")
+    policy = make_contender("continuation-replan-friction", env, horizon_steps=20)
+    obs, _ = env.reset(seed=2)
+    policy.predict(obs)
+    planner = policy.policy.planner
+    body = planner.emap.system.surface
+    assert policy.policy.mode == "replan"
+    assert isinstance(body, FittedEllipsoid)
+    g = planner.grasp
+    assert g.mu == FRICTION_MU and g.enforce
+    assert g.mass == pytest.approx(1000.0 * 4.0 / 3.0 * np.pi * np.prod(body.semi_axes),
+                                   rel=0.01)  # the mesh's chord error, ≈ 0.3 %
