@@ -172,9 +172,10 @@ def _plateroll_test(ev: _Evidence) -> str:
     rows += [(n if n != "continuation" else "continuation (oracle: true shape and state)",
               "plateroll-seed0", e, n) for n in
              ("continuation", "continuation-reconstructed", "continuation-replan", "random")]
-    rows.append(("continuation-replan-friction on the ellipsoid of the located contacts and "
-                 "their normals (`--env planner_shape=ellipsoid`)", "plateroll-seed0",
-                 "eval-plateroll-test-replan-ellipsoid", "continuation-replan-friction"))
+    rows += [(f"continuation-replan-friction on the ellipsoid of the located contacts and "
+              f"their normals (`--env planner_shape=ellipsoid`, seed {k})", "plateroll-seed0",
+              "eval-plateroll-test-replan-ellipsoid" + tail, "continuation-replan-friction")
+             for k, tail in enumerate(("", "-seed1", "-seed2"))]
     rows += [(f"{n} (earlier env)", _MIXED, e, n) for n in
              ("continuation-reconstructed", "continuation-replan", "random")]
     rows.append(("continuation (oracle: true shape and state; earlier env)", _MIXED,
@@ -620,10 +621,19 @@ _HEADLINE = (
      "eval-plateroll-test", "continuation-replan"),
     ("plateroll-test", "continuation on the true shape (oracle)", "plateroll-seed0",
      "eval-plateroll-test", "continuation"),
+    ("plateroll-test", "continuation in the friction cone on the ellipsoid of the sensed "
+     "contacts, re-planning (sensing only)", "plateroll-seed0",
+     "eval-plateroll-test-replan-ellipsoid", "continuation-replan-friction"),
     ("plateroll-test-hard", "PPO agent (sensing only)", "plateroll-seed0",
      "eval-plateroll-test-hard", "agent"),
+    ("plateroll-test-hard", "continuation in the cone on the sensed contacts' ellipsoid, "
+     "re-planning", "plateroll-seed0", "eval-plateroll-test-hard-replan-ellipsoid",
+     "continuation-replan-friction"),
     ("plateroll-mujoco-test", "PPO agent (sensing only; 50 episodes)", "plateroll-seed0",
      "eval-plateroll-mujoco-test", "agent"),
+    ("plateroll-mujoco-test", "continuation in the cone on the sensed contacts' ellipsoid, "
+     "re-planning (200 episodes)", "plateroll-seed0",
+     "eval-plateroll-mujoco-test-replan-ellipsoid", "continuation-replan-friction"),
     ("polyroll-test", "PPO agent", "polyroll-seed0", "eval-polyroll-test", "agent"),
     ("polyroll-test", "tipping search", "polyroll-seed0", "eval-polyroll-test", "tipping"),
 )
