@@ -277,6 +277,10 @@ def _plateroll_mujoco(ev: _Evidence) -> str:
                     ev.contender("plateroll-seed0", e + "-replan-ellipsoid" + tail,
                                  "continuation-replan-friction", seed=k))
           for k, tail in enumerate(("", "-seed1", "-seed2"))),
+        _full_row("… the same without the cone (`--compare continuation-replan --env "
+                  "planner_shape=ellipsoid`, seed 0; 200 episodes)",
+                  ev.contender("plateroll-seed0", e + "-replan-ellipsoid-nocone",
+                               "continuation-replan")),
         *(_full_row(f"… with the fit's prior {w} (`--env ellipsoid_prior={w}`, seed {k}; "
                     "200 episodes)",
                     ev.contender("plateroll-seed0", e + f"-replan-ellipsoid-prior{w}" + tail,
