@@ -16,7 +16,11 @@ each of ``plateroll-test``'s bodies of aspect ≥ ``--min-aspect`` (its suite's 
 env), the true contacts after every step are put in the body frame with the true pose (noise-
 and drift-free: this isolates the representation from the sensing), and after k steps both
 representations are fitted at ``--fit-degree`` to what was touched (ridge λ·n·D as the env's
-fit, λ = ``--lam``): their largest error over the whole sphere and their convexity.
+fit, λ = ``--lam``): their largest error over the whole sphere and their convexity.  Four fits
+per cell: ρ from the points; h from the heights ⟨x, n⟩ alone; h from the heights and the
+contacts' offsets (:func:`~rollrl.reconstruction.support_fit.fit_support`); and the ellipsoid
+whose support map passes through the contacts
+(:func:`~rollrl.reconstruction.ellipsoid_fit.fit_ellipsoid`, prior ``--prior``; always convex).
 
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py
     PYTHONPATH=. .venv/bin/python benchmarks/diagnose_shape_representation.py --set hard
@@ -56,7 +60,7 @@ def _ridge(X: np.ndarray, y: np.ndarray, lam: float, degree: int) -> np.ndarray:
 
 
 def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int],
-           episodes: int, prior: float = 1.0) -> None:
+           episodes: int, prior: float = 0.1) -> None:
     """The ``--stream`` table (module doc)."""
     import os
     import sys
@@ -75,8 +79,9 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     print(f"--stream {run}: per body of aspect ≥ {min_aspect}, after k steps of the agent's own "
           f"rolling (true contacts and pose), fits of degree {degree} (λ = {lam:g}): the "
-          "largest error over the sphere of ρ / of h, relative to the mean, each c (convex) or "
-          "N; median over its episodes")
+          "largest error over the sphere, relative to the mean, of ρ / of h from the heights / "
+          "of h from heights and offsets (each with the count of convex fits) / of the "
+          f"ellipsoid (prior {prior:g}); medians over the episodes")
     print(f"{'body':22s} {'episodes':>8s}  " + "  ".join(f"{'k=' + str(k):>36s}" for k in steps))
     for j, obj in enumerate(objs):
         if aspect_ratio(obj) < min_aspect:
@@ -127,7 +132,7 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
                        f"{np.median(e[:, 4]):5.1%} {int(e[:, 5].sum())}c / "
                        f"{np.median(e[:, 6]):5.1%}")
         print(f"{obj.name:22s} {done:8d}  " + "  ".join(f"{x:>36s}" for x in row), flush=True)
-    print("(after each pair: how many of the episodes that lasted k steps gave a convex fit)")
+    print("(nc: how many of the episodes that lasted k steps gave a convex fit)")
 
 
 def main() -> None:
@@ -146,8 +151,8 @@ def main() -> None:
     ap.add_argument("--lam", type=float, default=1e-7, help="ridge λ (the env's default)")
     ap.add_argument("--steps", type=int, nargs="+", default=[4, 8, 12, 20, 40])
     ap.add_argument("--episodes", type=int, default=3, help="episodes per body (--stream)")
-    ap.add_argument("--prior", type=float, default=1.0,
-                    help="the ellipsoid fit's prior weight (--stream)")
+    ap.add_argument("--prior", type=float, default=0.1,
+                    help="the ellipsoid fit's prior weight (--stream; default the env's, 0.1)")
     args = ap.parse_args()
     if args.stream is not None:
         if args.fit_degree < 0 or args.lam < 0 or args.episodes < 1 or min(args.steps) < 1:
