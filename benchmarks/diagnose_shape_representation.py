@@ -104,7 +104,7 @@ def stream(run: str, min_aspect: float, degree: int, lam: float, steps: list[int
                     P, N = np.array(pts), np.array(normals)
                     r = np.linalg.norm(P, axis=1)
                     f = _ridge(design_matrix(degree, P / r[:, None]), r, lam, degree)
-                    g = _ridge(design_matrix(degree, N), np.sum(P * N, axis=1), lam, degree)
+                    g = fit_support(P, N, degree, lam, tangent_weight=0.0)  # heights only
                     q = fit_support(P, N, degree, lam)  # heights and the contacts' offsets
                     e = fit_ellipsoid(P[None], N[None], prior_weight=prior)
                     h_e = d @ e.center[0] + np.sqrt(np.einsum("ki,ij,kj->k", d, e.shape[0], d))

@@ -385,3 +385,38 @@ def sphere_quadrature(n_v: int, n_u: int | None = None) -> SphereQuadrature:
     V, U = np.meshgrid(v, u, indexing="ij")
     W = np.broadcast_to(w[:, None] * (2 * np.pi / n_u), V.shape)
     return SphereQuadrature(U.reshape(-1), V.reshape(-1), W.reshape(-1).copy(), (n_v, n_u))
+
+
+def project_onto_harmonics(fn, degree: int, n_v: int | None, *, caller: str, arg: str,
+                           what: str, each: str = "value per direction") -> np.ndarray:
+    """The L² projection of fn(u, v) onto the harmonics of degree ≤ N, [(N + 1)²].
+
+    f_k = Σ_i w_i fn(u_i, v_i) Y_k(u_i, v_i) on the product rule of :func:`sphere_quadrature`
+    with n_v ≥ N + 1 elevation nodes (default 2(N + 1) + 8), on which the harmonics are exactly
+    orthonormal (XᵀWX = I, so f = XᵀWy solves the weighted normal equations): a band-limited
+    function of degree ≤ N is recovered to rounding.
+
+    Args:
+        fn: a vectorized function of azimuths and elevations (rad).
+        degree: N.
+        n_v: elevation nodes, or None for the default.
+        caller: the caller's name, for the messages.
+        arg: the caller's name for n_v, for the messages.
+        what: what fn returns (e.g. "rho_fn(u, v)"), for the messages.
+        each: what it must return one of per node, for the messages.
+
+    Raises:
+        InvalidInputError: a bad degree, n_v < N + 1, or fn's values not finite or not one per
+            node.
+    """
+    n_coefficients(degree)  # validates the degree
+    n_v = int(n_v or 2 * (degree + 1) + 8)
+    if n_v < degree + 1:
+        raise InvalidInputError(f"{caller}: {arg} = {n_v} elevation nodes cannot resolve degree "
+                                f"{degree} (need ≥ {degree + 1})")
+    q = sphere_quadrature(n_v)
+    y = as_array(what, fn(q.u, q.v))
+    if y.shape != q.u.shape:
+        raise InvalidInputError(f"{caller}: {what} must return one {each}, shape {q.u.shape}, "
+                                f"got {y.shape}")
+    return real_sph_harm(degree, q.u, q.v).value.T @ (q.weight * y)

@@ -34,7 +34,7 @@ from rollrl.geometry.harmonics import (
     harmonic_indices,
     harmonic_series,
     n_coefficients,
-    real_sph_harm,
+    project_onto_harmonics,
     sphere_quadrature,
 )
 from rollrl.geometry.surface import Surface, SurfaceJet
@@ -241,22 +241,8 @@ class StarSurface(Surface):
             InvalidInputError: n_quad < N + 1, ρ not finite or of the wrong shape, or the fit
                 not positive.
         """
-        n_coefficients(degree)  # validates the degree
-        n_quad = int(n_quad or 2 * (degree + 1) + 8)
-        if n_quad < degree + 1:
-            raise InvalidInputError(
-                f"from_function: n_quad = {n_quad} elevation nodes cannot resolve degree {degree} "
-                f"(need ≥ {degree + 1})"
-            )
-        q = sphere_quadrature(n_quad)
-        y = as_array("rho_fn(u, v)", rho_fn(q.u, q.v))
-        if y.shape != q.u.shape:
-            raise InvalidInputError(
-                f"from_function: rho_fn(u, v) must return one radius per point, shape "
-                f"{q.u.shape}, got {y.shape}"
-            )
-        # The weighted normal equations have XᵀWX = I on this grid: f = XᵀWy solves them.
-        f = real_sph_harm(degree, q.u, q.v).value.T @ (q.weight * y)
+        f = project_onto_harmonics(rho_fn, degree, n_quad, caller="from_function",
+                                   arg="n_quad", what="rho_fn(u, v)", each="radius per point")
         return cls(f, degree, name=name or f"StarSurface.from_function(degree={degree})")
 
     # -- geometry --------------------------------------------------------------------------------

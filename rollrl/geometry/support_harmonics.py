@@ -60,7 +60,7 @@ from rollrl.geometry.harmonics import (
     harmonic_indices,
     harmonic_series,
     n_coefficients,
-    real_sph_harm,
+    project_onto_harmonics,
     sphere_quadrature,
 )
 from rollrl.geometry.surface import Surface
@@ -121,23 +121,10 @@ def _smallest_radius(g, n_v: int) -> tuple[float, float, float]:
 
 def _project(h_fn: Callable[[np.ndarray], np.ndarray], degree: int, n_v: int | None,
              caller: str) -> np.ndarray:
-    """g_k = Σ_i w_i h(n_i) Y_k(n_i) on the Gauss grid of n_v ≥ N + 1 elevations, [(N + 1)²]."""
-    n_coefficients(degree)  # validates the degree
-    n_v = int(n_v or 2 * (degree + 1) + 8)
-    if n_v < degree + 1:
-        raise InvalidInputError(
-            f"{caller}: n_v = {n_v} elevation nodes cannot resolve degree {degree} "
-            f"(need ≥ {degree + 1})"
-        )
-    q = sphere_quadrature(n_v)
-    d = direction_jet(np.stack([q.u, q.v], axis=-1)).c
-    y = as_array("h_fn(n)", h_fn(d))
-    if y.shape != q.u.shape:
-        raise InvalidInputError(
-            f"{caller}: h_fn(n) must return one value per direction, shape {q.u.shape}, got "
-            f"{y.shape}"
-        )
-    return real_sph_harm(degree, q.u, q.v).value.T @ (q.weight * y)
+    """The coefficients of h_fn(n) (:func:`~rollrl.geometry.harmonics.project_onto_harmonics`)."""
+    return project_onto_harmonics(
+        lambda u, v: h_fn(direction_jet(np.stack([u, v], axis=-1)).c), degree, n_v,
+        caller=caller, arg="n_v", what="h_fn(n)")
 
 
 class SupportHarmonicSurface(Surface):

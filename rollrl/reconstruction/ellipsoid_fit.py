@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollrl.errors import InvalidInputError
-from rollrl.reconstruction.quadric import FittedEllipsoid
+from rollrl.geometry.analytic import FittedEllipsoid
 
 __all__ = ["EllipsoidFit", "fit_ellipsoid"]
 
@@ -174,11 +174,10 @@ def fit_ellipsoid(points, normals, mask=None, *, prior_weight: float = 1.0, init
     f = np.sum(r * r, axis=1) + np.sum(p * p, axis=1)
     tau = np.full(B, 1e-3)
     eye = np.eye(9)
+    # Jacobian of the contact residuals: I in m (masked; fixed), central differences in ℓ.
+    J = np.zeros((B, r.shape[1], 9))
+    J[:, :, :3] = np.tile(np.eye(3), (x.shape[1], 1)) * vm.repeat(3, axis=1).reshape(B, -1, 1)
     for _ in range(iterations):
-        # Jacobian of the contact residuals: I in m; central differences in ℓ.
-        J = np.zeros((B, r.shape[1], 9))
-        J[:, :, :3] = np.broadcast_to(np.tile(np.eye(3), (x.shape[1], 1)), (B, r.shape[1], 3))
-        J[:, :, :3] *= vm.repeat(3, axis=1).reshape(B, -1)[..., None]
         for j in range(6):  # six columns: a loop over parameters, batched over bodies
             dp = np.zeros(6)
             dp[j] = _STEP
